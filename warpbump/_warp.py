@@ -1,0 +1,43 @@
+"""Warp start-up and device selection, in one place.
+
+Importing this module imports Warp but does not initialise it; `init()` does that once, quietly.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import warp as wp
+
+from .types import InputError
+
+
+@functools.cache
+def init() -> None:
+    """Initialise Warp once per process with warpbump's settings (no banner, no autodiff)."""
+    # The CUDA-driver-missing notice on CPU-only machines is a warning; keep the CLI quiet.
+    wp.config.log_level = wp.LOG_ERROR
+    wp.init()
+
+
+def resolve_device(device: str | None = None) -> wp.Device:
+    """Return the Warp device for a user-supplied name ("cpu", "cuda", "cuda:0"; None = Warp's
+    default, which is the first GPU when there is one).
+
+    Raises:
+        InputError: the device does not exist on this machine.
+    """
+    init()
+    if device is None:
+        return wp.get_device()
+    try:
+        return wp.get_device(device)
+    except (RuntimeError, ValueError) as exc:
+        names = ", ".join(str(d) for d in wp.get_devices())
+        raise InputError(f"unknown device {device!r}; this machine has: {names}") from exc
+
+
+def device_names() -> list[str]:
+    """Aliases of every Warp device on this machine ("cpu" first)."""
+    init()
+    return [d.alias for d in wp.get_devices()]

@@ -1,0 +1,229 @@
+"""The triangle-mesh container every part of warpbump shares.
+
+A `Mesh` keeps what baking and shading need and what generic mesh containers tend to weld away:
+
+* ``positions`` (V, 3) float64, object space, one row per *geometric* vertex, shared by all the
+  triangles that meet there (so topology and adjacency are explicit);
+* ``faces`` (F, 3) int64 indices into ``positions``, counter-clockwise seen from the front;
+* ``corner_uvs`` (F, 3, 2) float64 and ``corner_normals`` (F, 3, 3) float64: one value per face
+  corner, so UV seams (one position, two UVs) and hard edges (one position, two normals) survive;
+* ``face_polygons`` (F,) int64: the index of the source polygon each triangle came from, which
+  records the triangulation of quads and n-gons.
+
+UVs follow the OBJ/Blender convention: (0, 0) is the bottom-left of the texture, v points up.
+Construction validates hard errors (shapes, NaN/inf, index ranges, emptiness) and raises
+`InputError`; soft problems (degenerate or zero-UV-area faces) are reported by `diagnose`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .types import MIN_UV_AREA, InputError
+
+
+@dataclass(eq=False)
+class Mesh:
+    """A triangle mesh with per-corner UVs and normals. See the module docstring for layout."""
+
+    positions: np.ndarray
+    faces: np.ndarray
+    corner_uvs: np.ndarray | None = None
+    corner_normals: np.ndarray | None = None
+    face_polygons: np.ndarray | None = None
+    name: str = "mesh"
+    metadata: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.positions = np.ascontiguousarray(self.positions, dtype=np.float64)
+        self.faces = np.ascontiguousarray(self.faces, dtype=np.int64)
+        where = f"mesh {self.name!r}"
+        if self.positions.ndim != 2 or self.positions.shape[1] != 3:
+            raise InputError(f"{where}: positions must have shape (V, 3), got {self.positions.shape}")
+        if self.faces.ndim != 2 or self.faces.shape[1] != 3:
+            raise InputError(f"{where}: faces must have shape (F, 3), got {self.faces.shape}")
+        if len(self.faces) == 0 or len(self.positions) == 0:
+            raise InputError(f"{where}: the mesh is empty (no triangles)")
+        if not np.isfinite(self.positions).all():
+            bad = int(np.count_nonzero(~np.isfinite(self.positions).all(axis=1)))
+            raise InputError(f"{where}: {bad} vertex position(s) are NaN or infinite")
+        lo, hi = int(self.faces.min()), int(self.faces.max())
+        if lo < 0 or hi >= len(self.positions):
+            raise InputError(
+                f"{where}: face indices must lie in [0, {len(self.positions) - 1}], found [{lo}, {hi}]"
+            )
+        n = len(self.faces)
+        if self.corner_uvs is not None:
+            self.corner_uvs = np.ascontiguousarray(self.corner_uvs, dtype=np.float64)
+            if self.corner_uvs.shape != (n, 3, 2):
+                raise InputError(f"{where}: corner_uvs must have shape ({n}, 3, 2), got {self.corner_uvs.shape}")
+            if not np.isfinite(self.corner_uvs).all():
+                raise InputError(f"{where}: some texture coordinates are NaN or infinite")
+        if self.corner_normals is not None:
+            self.corner_normals = np.ascontiguousarray(self.corner_normals, dtype=np.float64)
+            if self.corner_normals.shape != (n, 3, 3):
+                raise InputError(
+                    f"{where}: corner_normals must have shape ({n}, 3, 3), got {self.corner_normals.shape}"
+                )
+            if not np.isfinite(self.corner_normals).all():
+                raise InputError(f"{where}: some normals are NaN or infinite")
+            self.corner_normals = _normalize(self.corner_normals)
+        if self.face_polygons is None:
+            self.face_polygons = np.arange(n, dtype=np.int64)
+        else:
+            self.face_polygons = np.ascontiguousarray(self.face_polygons, dtype=np.int64)
+            if self.face_polygons.shape != (n,):
+                raise InputError(f"{where}: face_polygons must have shape ({n},)")
+
+    # ------------------------------------------------------------------ basic properties
+    @property
+    def n_faces(self) -> int:
+        return len(self.faces)
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.positions)
+
+    @property
+    def n_polygons(self) -> int:
+        return int(len(np.unique(self.face_polygons)))
+
+    @property
+    def has_uvs(self) -> bool:
+        return self.corner_uvs is not None
+
+    @property
+    def has_normals(self) -> bool:
+        return self.corner_normals is not None
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned bounds (min (3,), max (3,)) of the referenced vertices, object space."""
+        used = self.positions[np.unique(self.faces)]
+        return used.min(axis=0), used.max(axis=0)
+
+    def diagonal(self) -> float:
+        """Length of the bounding-box diagonal, in mesh units."""
+        lo, hi = self.bounds()
+        return float(np.linalg.norm(hi - lo))
+
+    def corner_positions(self) -> np.ndarray:
+        """(F, 3, 3) positions of each face corner."""
+        return self.positions[self.faces]
+
+    def replace(self, **changes) -> Mesh:
+        """A copy with some fields replaced (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    # ------------------------------------------------------------------ derived geometry
+    def face_normals(self) -> np.ndarray:
+        """(F, 3) unit geometric normals (right-hand rule on the winding); zero for degenerate faces."""
+        p = self.corner_positions()
+        return _normalize(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+
+    def face_areas(self) -> np.ndarray:
+        """(F,) triangle areas in mesh units squared."""
+        p = self.corner_positions()
+        return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+
+    def uv_signed_areas(self) -> np.ndarray:
+        """(F,) signed UV-space areas; negative for mirrored (clockwise in UV) triangles.
+
+        Raises:
+            InputError: the mesh has no UVs.
+        """
+        uv = self.require_uvs()
+        e1, e2 = uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]
+        return 0.5 * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+
+    def corner_angles(self) -> np.ndarray:
+        """(F, 3) interior angle in radians at each corner (0 for degenerate corners)."""
+        p = self.corner_positions()
+        angles = np.zeros((self.n_faces, 3))
+        for k in range(3):
+            a = _normalize(p[:, (k + 1) % 3] - p[:, k])
+            b = _normalize(p[:, (k + 2) % 3] - p[:, k])
+            angles[:, k] = np.arccos(np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0))
+        return angles
+
+    def vertex_normals(self) -> np.ndarray:
+        """(V, 3) smooth normals: face normals summed per vertex weighted by the corner angle
+        (Thürmer & Wüthrich 1998), normalised. Vertices of degenerate faces only get zero weight."""
+        weights = self.corner_angles()[..., None] * self.face_normals()[:, None, :]
+        normals = np.zeros_like(self.positions)
+        np.add.at(normals, self.faces.reshape(-1), weights.reshape(-1, 3))
+        return _normalize(normals)
+
+    def smooth_corner_normals(self) -> np.ndarray:
+        """(F, 3, 3) per-corner copy of `vertex_normals` (the 'averaged' normal bakers cast along)."""
+        return self.vertex_normals()[self.faces]
+
+    def shading_normals(self) -> np.ndarray:
+        """(F, 3, 3) the file's corner normals when present, else `smooth_corner_normals`."""
+        return self.corner_normals if self.corner_normals is not None else self.smooth_corner_normals()
+
+    def require_uvs(self) -> np.ndarray:
+        """The corner UVs, or an `InputError` telling the user how to get some."""
+        if self.corner_uvs is None:
+            raise InputError(
+                f"mesh {self.name!r} has no texture coordinates; unwrap it, or pass auto_uv "
+                "(--auto-uv) to generate an atlas with xatlas"
+            )
+        return self.corner_uvs
+
+    def diagnose(self) -> MeshDiagnostics:
+        """Soft problems: degenerate faces, faces with (near) zero UV area, unused vertices."""
+        f = self.faces
+        repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
+        scale = max(self.diagonal(), np.finfo(np.float64).tiny)
+        tiny_area = self.face_areas() <= 1e-14 * scale * scale
+        degenerate = np.flatnonzero(repeated | tiny_area)
+        zero_uv = np.empty(0, dtype=np.int64)
+        mirrored = np.empty(0, dtype=np.int64)
+        if self.corner_uvs is not None:
+            area = self.uv_signed_areas()
+            zero_uv = np.flatnonzero(np.abs(area) <= MIN_UV_AREA)
+            mirrored = np.flatnonzero(area < -MIN_UV_AREA)
+        used = np.zeros(self.n_vertices, dtype=bool)
+        used[f.reshape(-1)] = True
+        return MeshDiagnostics(
+            degenerate_faces=degenerate,
+            zero_uv_area_faces=zero_uv,
+            mirrored_uv_faces=mirrored,
+            unused_vertices=int(np.count_nonzero(~used)),
+        )
+
+
+@dataclass(frozen=True)
+class MeshDiagnostics:
+    """Soft problems of a mesh; every array holds face indices."""
+
+    degenerate_faces: np.ndarray
+    zero_uv_area_faces: np.ndarray
+    mirrored_uv_faces: np.ndarray
+    unused_vertices: int
+
+
+def weld_positions(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Merge bit-identical positions.
+
+    Returns:
+        (unique (U, 3), inverse (N,)) with ``unique[inverse] == positions``; the unique rows are in
+        order of first appearance, so an already-welded array comes back unchanged.
+    """
+    positions = np.ascontiguousarray(positions, dtype=np.float64)
+    # +0.0 and -0.0 compare equal but differ in bytes: canonicalise first.
+    canon = positions + 0.0
+    _, first, inverse = np.unique(canon, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return canon[first[order]], rank[inverse.reshape(-1)]
+
+
+def _normalize(v: np.ndarray) -> np.ndarray:
+    """Normalise along the last axis; zero vectors stay zero."""
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.divide(v, n, out=np.zeros_like(v), where=n > 0)

@@ -1,0 +1,54 @@
+"""Shared enums, errors and tolerances.
+
+Everything here is plain Python: importing it never imports Warp, NumPy-heavy modules or I/O
+libraries, so the kernels package and the CLI can both depend on it.
+"""
+
+from __future__ import annotations
+
+import enum
+
+
+class WarpbumpError(Exception):
+    """Base class of every error warpbump raises on purpose."""
+
+
+class InputError(WarpbumpError, ValueError):
+    """The user gave something warpbump cannot use: a missing or corrupt file, a bad mesh, an
+    impossible setting. The CLI prints the message on one line and exits with code 2."""
+
+
+class GreenConvention(str, enum.Enum):
+    """Direction of the tangent-space +Y (green) axis in a normal map.
+
+    ``GL`` (OpenGL, Blender, glTF, Unity): green points along +bitangent (towards +v).
+    ``DX`` (DirectX, Unreal, Substance's default): green is flipped, g = 1 - g_gl.
+    """
+
+    GL = "gl"
+    DX = "dx"
+
+
+class BorderMode(str, enum.Enum):
+    """How a 2-D field is read outside its edges."""
+
+    WRAP = "wrap"
+    CLAMP = "clamp"
+
+
+class TangentBasis(str, enum.Enum):
+    """Which tangent frame construction to use."""
+
+    MIKKTSPACE = "mikktspace"
+    """Mikkelsen's MikkTSpace (the default of Blender, Substance, xNormal, Unreal, glTF)."""
+    AVERAGED_TBN = "averaged_tbn"
+    """Classic per-triangle T/B from texture-coordinate gradients, summed per vertex
+    (Lengyel 2001), Gram-Schmidt orthogonalised against the normal."""
+
+
+# Two positions closer than this, relative to the mesh's bounding-box diagonal, are treated as
+# one point when we weld for topology (never for output data).
+WELD_RELATIVE_TOLERANCE = 0.0
+
+# A triangle whose UV area is below this (in UV units squared) has no usable texture mapping.
+MIN_UV_AREA = 1e-12

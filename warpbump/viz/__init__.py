@@ -1,0 +1,1 @@
+"""Visualisation with pyvista; imported lazily, never by the core."""
