@@ -26,6 +26,10 @@ _EXPORTS = {
     "build_atlas": "warpbump.atlas",
     "rasterize_texels": "warpbump.atlas",
     "dilate": "warpbump.atlas",
+    "bake": "warpbump.bake",
+    "BakeConfig": "warpbump.bake",
+    "MapSet": "warpbump.bake",
+    "save_maps": "warpbump.io.maps",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -17,7 +17,34 @@ def init() -> None:
     """Initialise Warp once per process with warpbump's settings (no banner, no autodiff)."""
     # The CUDA-driver-missing notice on CPU-only machines is a warning; keep the CLI quiet.
     wp.config.log_level = wp.LOG_ERROR
-    wp.init()
+    if _has_cuda_driver():
+        wp.init()
+        return
+    # Warp's native library prints "Could not find or load the NVIDIA CUDA driver" straight to
+    # file descriptor 2 on machines without a GPU; that is the expected case there, so silence
+    # just that call.
+    import os
+
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            wp.init()
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+def _has_cuda_driver() -> bool:
+    import ctypes
+
+    for name in ("libcuda.so", "libcuda.so.1", "nvcuda.dll"):
+        try:
+            ctypes.CDLL(name)
+            return True
+        except OSError:
+            continue
+    return False
 
 
 def resolve_device(device: str | None = None) -> wp.Device:

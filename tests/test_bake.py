@@ -1,0 +1,283 @@
+"""The ray-traced baker against analytic surfaces and NumPy float64 decodes of its own output."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from warpbump import atlas, procedural
+from warpbump.bake import BakeConfig, bake
+from warpbump.mesh import Mesh
+from warpbump.tangents import compute_tangents
+from warpbump.types import InputError
+
+
+def angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle between vectors in float64, robust near 0 (atan2 of |a×b| and a·b; arccos of a
+    float32 dot product cannot resolve angles below ~0.02°)."""
+    a = np.asarray(a, np.float64)
+    b = np.asarray(b, np.float64)
+    return np.degrees(np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.einsum("...i,...i->...", a, b)))
+
+
+# ------------------------------------------------------------------------- test subjects
+def height_field_grid(n: int, amp: float = 0.02, k: float = 1.0, size: float = 1.0) -> tuple[Mesh, callable]:
+    """A z = amp·sin(ωx)·cos(ωy) surface over the unit square, tessellated n×n, with the analytic
+    normals as file normals; returns the mesh and the analytic normal function n(x, y)."""
+    w = 2 * np.pi * k / size
+
+    def normal(x, y):
+        dzdx = amp * w * np.cos(w * x) * np.cos(w * y)
+        dzdy = -amp * w * np.sin(w * x) * np.sin(w * y)
+        nrm = np.stack(np.broadcast_arrays(-dzdx, -dzdy, np.ones_like(dzdx)), -1)
+        return nrm / np.linalg.norm(nrm, axis=-1, keepdims=True)
+
+    t = np.linspace(-0.5 * size, 0.5 * size, n + 1)
+    gx, gy = np.meshgrid(t, t)
+    pos = np.stack([gx, gy, amp * np.sin(w * gx) * np.cos(w * gy)], -1).reshape(-1, 3)
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    return Mesh(pos, faces, None, normal(pos[:, 0], pos[:, 1])[faces], name="height_field"), normal
+
+
+def bumpy_sphere(rings: int, segments: int):
+    """The package's bumpy sphere and its analytic normal function."""
+    return procedural.bumpy_sphere(rings, segments), procedural.bumpy_sphere_normal
+
+
+def decode_tangent_space(low: Mesh, texels: atlas.TexelMap, n_ts: np.ndarray, sample: int = 0):
+    """NumPy float64 decode of a tangent-space map with the low mesh's per-pixel MikkTSpace frame
+    (n = normalize(x·T + y·B + z·N), B = w·cross(N, T)) at each texel's first sample."""
+    tang = compute_tangents(low).astype(np.float64)
+    nrm = low.shading_normals()
+    f = texels.face[..., sample]
+    ok = f >= 0
+    b = texels.bary[..., sample, :].astype(np.float64)
+    w = np.stack([b[..., 0], b[..., 1], 1 - b[..., 0] - b[..., 1]], -1)[..., None]
+    fi = np.maximum(f, 0)
+    n = (nrm[fi] * w).sum(-2)
+    t4 = (tang[fi] * w).sum(-2)
+    t = t4[..., :3]
+    sign = np.where(t4[..., 3] < 0, -1.0, 1.0)[..., None]
+    bt = sign * np.cross(n, t)
+    out = n_ts[..., 0:1] * t + n_ts[..., 1:2] * bt + n_ts[..., 2:3] * n
+    out /= np.linalg.norm(out, axis=-1, keepdims=True)
+    pos = (low.corner_positions()[fi] * w).sum(-2)
+    ray_n = (low.smooth_corner_normals()[fi] * w).sum(-2)
+    ray_n /= np.linalg.norm(ray_n, axis=-1, keepdims=True)
+    return out, pos, ray_n, ok
+
+
+def interior(mask: np.ndarray, border: int = 2) -> np.ndarray:
+    """Covered texels at least `border` texels from any uncovered texel or the image edge."""
+    keep = mask.copy()
+    h, w = mask.shape
+    padded = np.pad(mask, border, constant_values=False)
+    for dy in range(-border, border + 1):
+        for dx in range(-border, border + 1):
+            keep &= padded[border + dy : border + dy + h, border + dx : border + dx + w]
+    return keep
+
+
+# ------------------------------------------------------------------------------- accuracy
+def test_plane_over_height_field_matches_analytic_normal(device):
+    """One sample per texel, a 200×200 high grid not aligned with the 96² texels."""
+    high, normal = height_field_grid(200, amp=0.02, k=1.5)
+    low = procedural.plane(1.0, 1)
+    maps = bake(high, low, BakeConfig(size=96, samples=1, device=device))
+    uv = atlas.sample_grid_uvs(96, 96)[..., 0, :]
+    truth = normal(uv[..., 0] - 0.5, uv[..., 1] - 0.5)  # the plane's tangent frame is the identity
+    err = angle_deg(maps.normal_tangent, truth)[interior(maps.coverage > 0)]
+    assert err.mean() < 0.1 and np.percentile(err, 95) < 0.3, (err.mean(), np.percentile(err, 95))
+    assert maps.miss.sum() == 0
+    np.testing.assert_allclose(maps.normal_object, maps.normal_tangent, atol=1e-6)
+    # height: signed distance along +z equals the surface height at the texel
+    z = 0.02 * np.sin(3 * np.pi * (uv[..., 0] - 0.5)) * np.cos(3 * np.pi * (uv[..., 1] - 0.5))
+    assert np.abs(maps.height - z)[interior(maps.coverage > 0)].max() < 2e-4
+
+
+def test_sphere_round_trip_recovers_high_normals(device):
+    """Decoding the baked tangent-space map with the low frame gives the high surface's normal at
+    the hit point (reconstructed from the height map along the ray normal)."""
+    low = procedural.uv_sphere(1.0, 16, 32)  # 960 triangles
+    high, normal = bumpy_sphere(96, 192)
+    size = 128
+    maps = bake(high, low, BakeConfig(size=size, samples=1, front=0.08, rear=0.08, device=device))
+    texels = atlas.rasterize_texels(low, size, device=device)
+    decoded, pos, ray_n, ok = decode_tangent_space(low, texels, maps.normal_tangent.astype(np.float64))
+    hit = pos + maps.height[..., None].astype(np.float64) * ray_n
+    sel = interior(ok & (texels.mask == 1))
+    err = angle_deg(decoded, normal(hit))[sel]
+    assert maps.miss.sum() == 0
+    assert err.mean() < 0.25, err.mean()
+    # object space and tangent space agree (decode one, compare with the other)
+    consistency = angle_deg(decoded, maps.normal_object)[sel]
+    assert consistency.mean() < 0.1, consistency.mean()
+
+
+def test_mirrored_uvs_bake_without_seam(device):
+    """A symmetric high surface baked onto a plane whose right half mirrors the left half's UVs:
+    decoding on both sides reproduces the surface, and nothing jumps at the mirror line."""
+    n = 120
+    t = np.linspace(-0.5, 0.5, n + 1)
+    gx, gy = np.meshgrid(t, t)
+    amp, w = 0.02, 2 * np.pi
+
+    def surf_normal(x, y):
+        # z = amp·cos(ω·x)·sin(ω·y) is symmetric in x
+        dzdx = -amp * w * np.sin(w * x) * np.sin(w * y)
+        dzdy = amp * w * np.cos(w * x) * np.cos(w * y)
+        nn = np.stack(np.broadcast_arrays(-dzdx, -dzdy, np.ones_like(dzdx)), -1)
+        return nn / np.linalg.norm(nn, axis=-1, keepdims=True)
+
+    pos = np.stack([gx, gy, amp * np.cos(w * gx) * np.sin(w * gy)], -1).reshape(-1, 3)
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    high = Mesh(pos, faces, None, surf_normal(pos[:, 0], pos[:, 1])[faces])
+    low = procedural.plane(1.0, 8, mirrored_u=True)
+    maps = bake(high, low, BakeConfig(size=64, samples=1, device=device))
+    # decode with each half's own frame, on points of both halves mapped to the same texels
+    tang = compute_tangents(low)
+    right = low.corner_positions()[:, :, 0].mean(1) > 0
+    assert (tang[right, :, 3] == -1).all() and (tang[~right, :, 3] == 1).all()
+    ys = np.linspace(-0.45, 0.45, 40)
+    xs = np.array([-0.02, -0.005, 0.005, 0.02])
+    X, Y = np.meshgrid(xs, ys)
+    u = np.where(X > 0, 0.5 - X, X + 0.5)
+    v = Y + 0.5
+    col = np.clip((u * 64 - 0.5).round().astype(int), 0, 63)
+    row = np.clip(((1 - v) * 64 - 0.5).round().astype(int), 0, 63)
+    n_ts = maps.normal_tangent[row, col].astype(np.float64)
+    t_world = np.where((X > 0)[..., None], [-1.0, 0, 0], [1.0, 0, 0])
+    sign = np.where(X > 0, -1.0, 1.0)[..., None]
+    b_world = sign * np.cross([0.0, 0, 1], t_world)
+    decoded = n_ts[..., :1] * t_world + n_ts[..., 1:2] * b_world + n_ts[..., 2:3] * [0.0, 0, 1]
+    # the texel centre is up to half a texel from (X, Y): compare with the normal at the centre
+    centre_u = (col + 0.5) / 64
+    centre_x = np.where(X > 0, 0.5 - centre_u, centre_u - 0.5)
+    truth = surf_normal(centre_x, 1 - (row + 0.5) / 64 - 0.5)
+    assert angle_deg(decoded, truth).max() < 0.5
+    jump = angle_deg(decoded[:, 1], decoded[:, 2])  # -0.005 vs +0.005: the same texel, mirrored
+    assert jump.max() < 1.0
+
+
+def test_supersampling_averages_decoded_normals(device):
+    """The 4×4 sub-samples of a 32² bake sit exactly on the texel centres of a 128² bake, so
+    each supersampled texel must be the renormalised mean of 16 single-sample texels."""
+    high, _ = height_field_grid(150, amp=0.03, k=2)
+    low = procedural.plane(1.0, 1)
+    cfg = dict(front=0.05, rear=0.05, device=device, padding=0)  # the surface spans ±0.03
+    fine = bake(high, low, BakeConfig(size=128, samples=1, **cfg))
+    four = bake(high, low, BakeConfig(size=32, samples=4, **cfg))
+    assert fine.miss.sum() == 0
+    for name in ("normal_tangent", "normal_object"):
+        blocks = getattr(fine, name).astype(np.float64).reshape(32, 4, 32, 4, 3).sum(axis=(1, 3))
+        expected = blocks / np.linalg.norm(blocks, axis=-1, keepdims=True)
+        assert angle_deg(getattr(four, name), expected).max() < 1e-3
+    np.testing.assert_allclose(four.height, fine.height.reshape(32, 4, 32, 4).mean(axis=(1, 3)), atol=1e-6)
+    assert angle_deg(four.normal_tangent, fine.normal_tangent[::4, ::4]).mean() > 0.1  # they differ
+
+
+# ------------------------------------------------------------------------------ robustness
+def test_no_holes_on_vertex_aligned_rays(device):
+    """Texel centres landing exactly on vertices and edges of the high mesh (the BVH traversal's
+    weak spot): the miss mask stays empty on a watertight pair."""
+    high, _ = height_field_grid(64, amp=0.0)  # flat: every ray is axis-aligned and hits edges/vertices
+    rot = np.array([[0.8, 0.0, 0.6], [0.0, 1.0, 0.0], [-0.6, 0.0, 0.8]])  # tilt: rays not axis aligned
+    high = high.replace(positions=high.positions @ rot.T, corner_normals=high.corner_normals @ rot.T)
+    low = procedural.plane(1.0, 4)
+    low = low.replace(positions=low.positions @ rot.T, corner_normals=low.corner_normals @ rot.T)
+    maps = bake(high, low, BakeConfig(size=128, samples=2, device=device))
+    assert maps.miss.sum() == 0 and maps.info["miss_percent"] == 0.0
+
+
+def test_sphere_pair_has_no_misses(device):
+    low = procedural.uv_sphere(1.0, 12, 24)
+    high, _ = bumpy_sphere(64, 128)
+    maps = bake(high, low, BakeConfig(size=64, samples=2, front=0.06, rear=0.06, device=device))
+    assert maps.miss.sum() == 0
+
+
+def test_misses_are_marked_and_fallback_fills_them(device):
+    high, _ = height_field_grid(20, amp=0.0, size=0.5)  # covers only the middle of the low plane
+    low = procedural.plane(1.0, 1)
+    maps = bake(high, low, BakeConfig(size=32, device=device))
+    assert 0 < maps.info["miss_percent"] < 100
+    uv = atlas.sample_grid_uvs(32, 32)[..., 0, :]
+    outside = (np.abs(uv[..., 0] - 0.5) > 0.26) | (np.abs(uv[..., 1] - 0.5) > 0.26)
+    assert maps.miss[outside].all() and not maps.miss[~outside & interior(~outside)].any()
+    fb = bake(high, low, BakeConfig(size=32, closest_if_miss=True, device=device))
+    assert fb.miss.sum() == 0 and np.array_equal(fb.fallback, maps.miss)
+
+
+def test_outermost_policy_and_backface_rejection(device):
+    """Two parallel high sheets at z = +0.01 and z = −0.005 over the low plane."""
+    sheet = procedural.plane(1.2, 2)
+    top = sheet.replace(positions=sheet.positions + [0, 0, 0.01])
+    bottom = sheet.replace(positions=sheet.positions + [0, 0, -0.005])
+    both = Mesh(np.concatenate([top.positions, bottom.positions]),
+                np.concatenate([top.faces, bottom.faces + top.n_vertices]), None,
+                np.concatenate([top.corner_normals, bottom.corner_normals]))
+    low = procedural.plane(1.0, 1)
+    cfg = dict(size=16, front=0.02, rear=0.02, device=device, padding=0)
+    nearest = bake(both, low, BakeConfig(**cfg))
+    outer = bake(both, low, BakeConfig(policy="outermost", **cfg))
+    assert np.allclose(nearest.height, -0.005, atol=1e-6)
+    assert np.allclose(outer.height, 0.01, atol=1e-6)
+    # flip the bottom sheet: with back-face rejection the nearest accepted hit is the top one
+    flipped = Mesh(both.positions, np.concatenate([top.faces, bottom.faces[:, ::-1] + top.n_vertices]), None,
+                   np.concatenate([top.corner_normals, -bottom.corner_normals]))
+    rejected = bake(flipped, low, BakeConfig(ignore_backfaces=True, **cfg))
+    assert np.allclose(rejected.height, 0.01, atol=1e-6)
+
+
+def test_cage_rays_go_from_cage_to_low(device):
+    high, _ = height_field_grid(40, amp=0.0)
+    high = high.replace(positions=high.positions + [0, 0, 0.01])
+    low = procedural.plane(1.0, 2)
+    cage = low.replace(positions=low.positions + [0, 0, 0.05])
+    maps = bake(high, low, BakeConfig(size=16, rear=0.01, device=device), cage=cage)
+    assert np.allclose(maps.height, 0.01, atol=1e-6) and maps.miss.sum() == 0
+    bad_cage = procedural.plane(1.0, 3)
+    with pytest.raises(InputError, match="topology"):
+        bake(high, low, BakeConfig(size=16, device=device), cage=bad_cage)
+
+
+def test_same_bytes_for_any_chunking(device):
+    high, _ = height_field_grid(50, amp=0.03, k=2)
+    low = procedural.uv_sphere(0.5, 6, 12)  # mostly misses, some hits: exercises every path
+    low = procedural.plane(1.0, 3)
+    runs = [
+        bake(high, low, BakeConfig(size=40, samples=2, device=device, chunk_rows=rows, threads=threads))
+        for rows, threads in ((None, None), (1, 2), (7, 1), (40, 1))
+    ]
+    for other in runs[1:]:
+        for name in ("normal_tangent", "normal_object", "height", "coverage", "miss"):
+            assert getattr(other, name).tobytes() == getattr(runs[0], name).tobytes(), name
+
+
+# ------------------------------------------------------------------------------ bad input
+def test_bad_settings_are_input_errors():
+    high, _ = height_field_grid(4)
+    low = procedural.plane()
+    with pytest.raises(InputError, match="front"):
+        bake(high, low, BakeConfig(size=8, front=0.0, device="cpu"))
+    with pytest.raises(InputError, match="rear"):
+        bake(high, low, BakeConfig(size=8, rear=-1.0, device="cpu"))
+    with pytest.raises(InputError, match="no texture coordinates"):
+        bake(high, low.replace(corner_uvs=None), BakeConfig(size=8, device="cpu"))
+    with pytest.raises(InputError, match="unknown map"):
+        bake(high, low, BakeConfig(size=8, maps=("normals",), device="cpu"))
+    with pytest.raises(InputError, match="samples"):
+        bake(high, low, BakeConfig(size=8, samples=3, device="cpu"))
+
+
+def test_memory_estimate_refuses_too_large(monkeypatch):
+    import warpbump.bake as bake_module
+
+    monkeypatch.setattr(bake_module, "_available_host_memory", lambda: 2 * 2**30)
+    high, _ = height_field_grid(4)
+    with pytest.raises(InputError, match=r"needs about \d+\.\d GiB"):
+        bake(high, procedural.plane(), BakeConfig(size=16384, samples=8, device="cpu"))

@@ -1,0 +1,138 @@
+"""The command line as a user meets it: outputs, one-line errors, exit codes, no partial files."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from warpbump import procedural
+from warpbump.cli import main
+from warpbump.io.images import read_image, read_image_raw, write_image
+from warpbump.io.meshes import save_mesh
+
+
+@pytest.fixture
+def meshes(tmp_path):
+    box = save_mesh(procedural.box(), tmp_path / "box.obj")
+    low = save_mesh(procedural.plane(1.0, 2), tmp_path / "low.obj")
+    high_mesh = procedural.plane(1.0, 16)
+    z = 0.01 * np.sin(6 * high_mesh.positions[:, 0])
+    high = save_mesh(high_mesh.replace(positions=high_mesh.positions + np.c_[0 * z, 0 * z, z], corner_normals=None),
+                     tmp_path / "high.ply")
+    return {"box": box, "low": low, "high": high}
+
+
+def run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_one_line_error(code, err, *needles):
+    assert code == 2
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
+def test_info_reports_charts_and_overlaps(capsys, meshes):
+    code, out, _ = run(capsys, "info", meshes["box"], "--size", 128)
+    assert code == 0
+    assert "12 triangles" in out and "6 chart(s)" in out and "overlaps   0 texels" in out
+    code, out, _ = run(capsys, "info", meshes["box"], "--size", 128, "--json")
+    report = json.loads(out)
+    assert report["uv"]["charts"] == 6 and report["tangent_frame"]["zero_or_nonfinite_tangents"] == 0
+
+
+def test_info_flags_mirrored_overlap_and_missing_uvs(capsys, tmp_path):
+    path = save_mesh(procedural.plane(1.0, 4, mirrored_u=True), tmp_path / "m.obj")
+    code, out, _ = run(capsys, "info", path, "--size", 64, "--json")
+    report = json.loads(out)
+    assert report["uv"]["overlaps"]["texels"] > 0
+    assert report["uv"]["overlaps"]["chart_pairs"][0]["kind"] == "mirrored"
+    stl = save_mesh(procedural.box(), tmp_path / "b.stl")
+    code, out, _ = run(capsys, "info", stl)
+    assert code == 0 and "no texture coordinates" in out
+    code, out, _ = run(capsys, "info", stl, "--auto-uv", "--size", 64)
+    assert code == 0 and "(xatlas)" in out
+
+
+def test_normals_from_height_file_and_demo(capsys, tmp_path):
+    h = np.zeros((32, 32), np.float32)
+    write_image(tmp_path / "flat.png", h, bit_depth=16)
+    code, out, _ = run(capsys, "normals-from-height", tmp_path / "flat.png", "--out", tmp_path / "n.png",
+                       "--bit-depth", 8)
+    assert code == 0 and "32×32" in out
+    data, info = read_image_raw(tmp_path / "n.png")
+    assert info["bit_depth"] == 8 and (data.reshape(-1, 3) == [128, 128, 255]).all()
+    code, _, _ = run(capsys, "normals-from-height", "--demo", "--out", tmp_path / "d.exr", "--green", "dx")
+    assert code == 0 and read_image(tmp_path / "d.exr").shape == (512, 512, 3)
+
+
+def test_bake_writes_every_map(capsys, tmp_path, meshes):
+    out_dir = tmp_path / "maps"
+    code, out, _ = run(capsys, "bake", "--high", meshes["high"], "--low", meshes["low"], "--out", out_dir,
+                       "--size", 32, "--samples", 2, "--front", 0.05, "--rear", 0.05, "--quiet")
+    assert code == 0 and "miss 0.000%" in out and "Mrays/s" in out
+    names = sorted(p.name for p in out_dir.iterdir())
+    assert names == ["bake.json", "coverage.png", "height.exr", "height_normalized.png", "miss.png",
+                     "normal_object.png", "normal_tangent.png"]
+    info = json.loads((out_dir / "bake.json").read_text())
+    assert info["settings"]["samples"] == 2 and info["coverage_percent"] == 100.0
+    assert info["rays_cast"] == 32 * 32 * 4 * 2
+    lo, hi = info["height_range"]
+    assert -0.0101 < lo < -0.009 and 0.009 < hi < 0.0101
+    h = read_image(out_dir / "height.exr")
+    assert h.shape == (32, 32) and np.abs(h).max() <= 0.0101
+
+
+@pytest.mark.parametrize(
+    ("argv", "needles"),
+    [
+        (["info", "{missing}"], ["not found"]),
+        (["info", "{corrupt}"], ["cannot read mesh"]),
+        (["info", "{nan}"], ["NaN"]),
+        (["info", "{empty}"], ["no faces"]),
+        (["bake", "--high", "{empty}", "--low", "{low}", "--out", "{out}"], ["no faces"]),
+        (["bake", "--high", "{high}", "--low", "{nouv}", "--out", "{out}"], ["no texture coordinates"]),
+        (["bake", "--high", "{high}", "--low", "{low}", "--out", "{out}", "--front", "0"], ["front", "> 0"]),
+        (["bake", "--high", "{high}", "--low", "{low}", "--out", "{out}", "--cage", "{box}"], ["topology"]),
+        (["normals-from-height", "{missing}", "--out", "{out}.png"], ["not found"]),
+        (["normals-from-height", "--demo", "--out", "{tmp}/no/such/dir/n.png"], ["does not exist"]),
+        (["normals-from-height", "--demo", "--out", "{tmp}/n.jpg"], ["unsupported"]),
+        (["normals-from-height", "--demo", "--out", "{tmp}/n.png", "--strength", "nan"], ["strength"]),
+    ],
+)
+def test_bad_input_one_line_exit_2_nothing_written(capsys, tmp_path, meshes, argv, needles):
+    (tmp_path / "corrupt.obj").write_text("v 0 0 zero\n")
+    (tmp_path / "nan.obj").write_text("v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n")
+    (tmp_path / "empty.obj").write_text("# no faces\nv 0 0 0\n")
+    nouv = save_mesh(procedural.plane(1.0, 2).replace(corner_uvs=None), tmp_path / "nouv.obj")
+    subst = {"missing": tmp_path / "missing.obj", "corrupt": tmp_path / "corrupt.obj", "nan": tmp_path / "nan.obj",
+             "empty": tmp_path / "empty.obj", "nouv": nouv, "out": tmp_path / "out", "tmp": tmp_path, **meshes}
+    before = sorted(p.name for p in tmp_path.iterdir())
+    code, _, err = run(capsys, *[a.format(**subst) for a in argv])
+    assert_one_line_error(code, err, *needles)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written, no temp files
+
+
+def test_console_script_has_no_traceback(tmp_path):
+    """The installed entry point, as a separate process: clean one-line error and exit code 2."""
+    proc = subprocess.run([sys.executable, "-m", "warpbump.cli", "info", str(tmp_path / "nope.obj")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "not found" in proc.stderr
+    assert proc.stdout == ""
+
+
+def test_demo_writes_pictures(capsys, tmp_path):
+    code, out, _ = run(capsys, "demo", "--out", tmp_path / "demo", "--size", 64)
+    assert code == 0
+    for name in ("height.png", "normal.png", "normal_8bit.png"):
+        assert str(tmp_path / "demo" / name) in out
+        assert read_image(tmp_path / "demo" / name).shape[:2] == (64, 64)

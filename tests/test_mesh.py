@@ -1,0 +1,151 @@
+"""Mesh container, loading and saving: per-corner data survives, bad input is refused clearly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from warpbump import procedural
+from warpbump.io.meshes import load_mesh, save_mesh
+from warpbump.mesh import Mesh, weld_positions
+from warpbump.types import InputError
+
+QUAD_OBJ = """\
+# one quad whose UV diagonal 1-3 is shorter than 0-2, then a triangle
+v 0 0 0
+v 1 0 0
+v 1 1 0
+v 0 1 0
+v 2 0 0
+vt 0 0
+vt 1 0
+vt 0.9 0.6
+vt 0 1
+vt 0.5 0.5
+vn 0 0 1
+vn 1 0 0
+f 1/1/1 2/2/1 3/3/1 4/4/1
+f 2/5/2 5/5/2 3/5/2
+"""
+
+
+def write(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_obj_quads_triangulated_and_recorded(tmp_path):
+    mesh = load_mesh(write(tmp_path, "q.obj", QUAD_OBJ))
+    assert mesh.n_faces == 3 and mesh.n_polygons == 2
+    assert mesh.face_polygons.tolist() == [0, 0, 1]
+    assert mesh.metadata["polygon_sizes"].tolist() == [4, 3]
+    # |uv3 - uv1|² = 2 > |uv2 - uv0|² = 1.17: MikkTSpace splits along 0-2
+    assert mesh.faces[:2].tolist() == [[0, 1, 2], [0, 2, 3]]
+    fan = load_mesh(write(tmp_path, "q.obj", QUAD_OBJ.replace("vt 0.9 0.6", "vt 1.4 1.4")))
+    assert fan.faces[:2].tolist() == [[0, 1, 3], [1, 2, 3]]  # now 1-3 is shorter
+    assert load_mesh(tmp_path / "q.obj", triangulation="fan").faces[:2].tolist() == [[0, 1, 2], [0, 2, 3]]
+
+
+def test_obj_keeps_seams_and_hard_edges(tmp_path):
+    mesh = load_mesh(write(tmp_path, "q.obj", QUAD_OBJ))
+    # vertex 1 (0-based) is used with uv (1,0) by the quad and (0.5,0.5) by the triangle: a seam
+    corners = mesh.faces == 1
+    uvs = {tuple(u) for u in mesh.corner_uvs[corners]}
+    normals = {tuple(n) for n in mesh.corner_normals[corners]}
+    assert uvs == {(1.0, 0.0), (0.5, 0.5)}
+    assert normals == {(0.0, 0.0, 1.0), (1.0, 0.0, 0.0)}
+    assert mesh.n_vertices == 5  # positions are shared, not split
+
+
+@pytest.mark.parametrize("ext", ["obj", "ply", "glb"])
+def test_round_trip_preserves_corner_data(tmp_path, ext):
+    mesh = procedural.box()
+    path = save_mesh(mesh, tmp_path / f"box.{ext}")
+    back = load_mesh(path)
+    assert back.n_faces == mesh.n_faces and back.n_vertices == mesh.n_vertices
+    # face order is preserved, so corners compare one to one
+    np.testing.assert_allclose(back.corner_positions(), mesh.corner_positions(), atol=1e-6)
+    np.testing.assert_allclose(back.corner_uvs, mesh.corner_uvs, atol=1e-6)
+    np.testing.assert_allclose(back.corner_normals, mesh.corner_normals, atol=1e-6)
+
+
+def test_stl_has_no_uvs_or_normals(tmp_path):
+    path = save_mesh(procedural.uv_sphere(1, 6, 8), tmp_path / "s.stl")
+    mesh = load_mesh(path)
+    assert not mesh.has_uvs and not mesh.has_normals
+    assert mesh.n_vertices == 2 + 5 * 8  # welded back to shared positions
+    n = mesh.vertex_normals()
+    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-9)
+    assert (np.einsum("ij,ij->i", n, mesh.positions) > 0.9).all()  # outward on a sphere
+
+
+def test_gltf_uv_origin_flipped_to_bottom_left(tmp_path):
+    """glTF stores v from the top; the loaded mesh must be in OBJ convention again."""
+    mesh = procedural.plane(1.0, 2)
+    back = load_mesh(save_mesh(mesh, tmp_path / "p.glb"))
+    np.testing.assert_allclose(back.corner_uvs, mesh.corner_uvs, atol=1e-6)
+    top = back.corner_positions()[..., 1] > 0.49
+    assert np.allclose(back.corner_uvs[top][:, 1], 1.0)
+
+
+def test_validation_errors():
+    pos = np.zeros((3, 3))
+    with pytest.raises(InputError, match="empty"):
+        Mesh(pos, np.zeros((0, 3), int))
+    with pytest.raises(InputError, match="NaN"):
+        Mesh(np.array([[0, 0, 0], [1, np.nan, 0], [0, 1, 0]]), np.array([[0, 1, 2]]))
+    with pytest.raises(InputError, match="indices"):
+        Mesh(pos, np.array([[0, 1, 3]]))
+    with pytest.raises(InputError, match="corner_uvs"):
+        Mesh(pos, np.array([[0, 1, 2]]), corner_uvs=np.zeros((2, 3, 2)))
+
+
+def test_diagnose_reports_degenerate_and_zero_uv_faces():
+    pos = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [2, 0, 0]], float)
+    faces = np.array([[0, 1, 2], [0, 1, 3], [1, 1, 2]])  # face 1 collinear, face 2 repeated index
+    uv = np.array([[[0, 0], [1, 0], [0, 1]], [[0, 0], [1, 0], [0, 1]], [[0, 0], [0, 0], [0, 0]]], float)
+    d = Mesh(pos, faces, uv).diagnose()
+    assert d.degenerate_faces.tolist() == [1, 2]
+    assert d.zero_uv_area_faces.tolist() == [2]
+
+
+def test_weld_positions_is_stable():
+    p = np.array([[1, 0, 0], [0, 0, 0], [1, 0, 0], [-0.0, 0, 0]], float)
+    u, inv = weld_positions(p)
+    assert u.tolist() == [[1, 0, 0], [0, 0, 0]] and inv.tolist() == [0, 1, 0, 1]
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "message"),
+    [
+        ("missing.obj", None, "not found"),
+        ("bad.obj", "v 0 0 0\nv 1 0 0\nf 1 2 7\n", "does not exist"),
+        ("nan.obj", "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n", "NaN"),
+        ("empty.obj", "# nothing\n", "no faces"),
+        ("text.obj", "v 0 zero 0\n", "line 1"),
+        ("junk.ply", "\x00\x01garbage" * 10, "cannot read mesh"),
+        ("junk.glb", "not a gltf" * 10, "cannot read mesh"),
+        ("mesh.xyz", "1 2 3", "unsupported"),
+    ],
+)
+def test_bad_files_give_input_errors(tmp_path, name, content, message):
+    path = tmp_path / name
+    if content is not None:
+        path.write_text(content)
+    with pytest.raises(InputError, match=message):
+        load_mesh(path)
+
+
+def test_save_failure_leaves_nothing(tmp_path, monkeypatch):
+    import warpbump.io.meshes as meshes
+
+    def boom(mesh):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(meshes, "_format_obj", boom)
+    with pytest.raises(RuntimeError):
+        save_mesh(procedural.plane(), tmp_path / "p.obj")
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(InputError, match="does not exist"):
+        save_mesh(procedural.plane(), tmp_path / "nope" / "p.obj")

@@ -1,0 +1,392 @@
+"""High-poly → low-poly baking: `bake(high, low, config) -> MapSet`.
+
+For every texel of the low mesh's UV atlas (and each of its N×N stratified sub-samples) the
+baker finds the low surface point and its smoothed (averaged) normal, searches the high mesh along
+that normal in both directions within a front and a rear distance (or from a cage point towards
+the low point), and records the high mesh's normal at the hit — in object space and in the low
+mesh's MikkTSpace frame — and the signed distance along the normal. Sub-samples are averaged as
+decoded unit vectors and renormalised. Texels whose rays all miss are marked, never hidden.
+
+The image is processed in row chunks: the texel map of a chunk is rasterised and baked on the
+device, so memory stays bounded; on the CPU the chunks run on a thread pool (Warp CPU launches
+release the GIL), one chunk per worker at a time, writing disjoint rows: the result is the same
+bytes whatever the chunking.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import warp as wp
+
+from . import _warp
+from .atlas import Dilation, UVRasterizer, ensure_uvs
+from .kernels import bake as bake_kernels
+from .mesh import Mesh
+from .tangents import compute_tangents
+from .types import GreenConvention, InputError, TangentBasis
+
+MAP_NAMES = ("normal_tangent", "normal_object", "height", "coverage", "miss", "horizon")
+DEFAULT_MAPS = ("normal_tangent", "normal_object", "height", "coverage", "miss")
+POLICIES = {"nearest": 0, "outermost": 1}
+HIGH_NORMAL_SOURCES = ("auto", "smooth", "face")
+# Default search distances, as a fraction of the low mesh's bounding-box diagonal.
+DEFAULT_DISTANCE_FRACTION = 0.02
+
+
+@dataclass(frozen=True)
+class BakeConfig:
+    """Every setting of a bake. Distances are in mesh units; None means 'derive a default'.
+
+    Attributes:
+        size: image width in texels; height: image height (default: `size`).
+        samples: N of the N×N stratified sub-sample grid per texel (1, 2, 4 or 8).
+        front, rear: search distances along the low normal, outward and inward (default
+            2% of the low mesh's bounding-box diagonal each).
+        policy: "nearest" (the hit closest to the low surface, default) or "outermost" (the
+            first hit of a ray cast inward from the front offset).
+        ignore_backfaces: skip high faces that face away from the low normal.
+        closest_if_miss: where all rays miss, use the closest point of the high mesh (marked
+            in a separate fallback mask).
+        high_normals: "auto" (the file's normals, else smooth), "smooth" or "face".
+        maps: which maps to produce (see MAP_NAMES).
+        padding: dilate maps by this many texels past chart borders; None = the whole image.
+        green: normal-map green convention used when encoding.
+        tangent_basis: tangent frame of the low mesh (MikkTSpace by default).
+        auto_uv: unwrap a low mesh without UVs with xatlas instead of refusing.
+        horizon_directions: azimuths of the horizon map (Sloan & Cohen use 8).
+        device: Warp device ("cpu", "cuda:0"); None = Warp's default.
+        chunk_rows: rows per chunk (default: chosen for memory and, on CPU, both cores).
+        threads: CPU worker threads (default: the number of cores).
+    """
+
+    size: int = 2048
+    height: int | None = None
+    samples: int = 1
+    front: float | None = None
+    rear: float | None = None
+    policy: str = "nearest"
+    ignore_backfaces: bool = False
+    closest_if_miss: bool = False
+    high_normals: str = "auto"
+    maps: tuple[str, ...] = DEFAULT_MAPS
+    padding: int | None = 16
+    green: GreenConvention = GreenConvention.GL
+    tangent_basis: TangentBasis = TangentBasis.MIKKTSPACE
+    auto_uv: bool = False
+    horizon_directions: int = 8
+    device: str | None = None
+    chunk_rows: int | None = None
+    threads: int | None = None
+
+
+@dataclass(eq=False)
+class MapSet:
+    """The result of a bake. Images are (H, W[, C]) float32, row 0 at the top.
+
+    Attributes:
+        normal_tangent: unit tangent-space normals (OpenGL green; encoding applies `green`).
+        normal_object: unit object-space normals.
+        height: signed distance from the low surface along its smoothed normal, mesh units.
+        coverage: (H, W) uint8 texel-map mask: 0 empty, 1 inside a face, 2 chart-border texel.
+        miss: (H, W) bool, covered texels whose rays all missed (and had no fallback).
+        fallback: (H, W) bool, texels that used the closest-point fallback.
+        horizon: (H, W, K) horizon elevation angles in radians (K directions) or None.
+        info: settings, ranges, statistics and timings (the JSON sidecar).
+    """
+
+    normal_tangent: np.ndarray | None
+    normal_object: np.ndarray | None
+    height: np.ndarray | None
+    coverage: np.ndarray
+    miss: np.ndarray
+    fallback: np.ndarray
+    horizon: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
+
+
+ProgressCallback = Callable[[int, int], None]
+
+
+def bake(high: Mesh, low: Mesh, config: BakeConfig | None = None, *, cage: Mesh | None = None,
+         progress: ProgressCallback | None = None) -> MapSet:
+    """Bake `high` onto the UV atlas of `low` (see the module docstring).
+
+    Args:
+        cage: optional cage mesh with the low mesh's topology; rays go from the cage point
+            towards the low point.
+        progress: called as progress(rows_done, rows_total) from the calling thread.
+
+    Raises:
+        InputError: a bad setting, a low mesh without UVs (and no auto_uv), a cage of another
+            topology, or an image too large for the device's memory.
+    """
+    config = config or BakeConfig()
+    t_start = time.perf_counter()
+    low, atlas_info = ensure_uvs(low, auto_uv=config.auto_uv, resolution=config.size)
+    width, height = config.size, config.height or config.size
+    front, rear = _search_distances(low, config)
+    maps = _check_config(config, cage, low)
+    dev = _warp.resolve_device(config.device)
+    _check_memory(width, height, config.samples, dev)
+
+    low_arrays = _low_arrays(low, cage, config, dev)
+    high_points = wp.array(high.positions.astype(np.float32), dtype=wp.vec3, device=dev)
+    high_indices = wp.array(high.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev)
+    high_bvh = wp.Mesh(points=high_points, indices=high_indices)
+    high_normals = _high_normals(high, config.high_normals)
+    high_normals_wp = wp.array(high_normals.reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=dev)
+
+    out = {
+        "normal_os": wp.zeros((height, width), dtype=wp.vec3, device=dev),
+        "normal_ts": wp.zeros((height, width), dtype=wp.vec3, device=dev),
+        "height": wp.zeros((height, width), dtype=float, device=dev),
+        "hits": wp.zeros((height, width), dtype=wp.int32, device=dev),
+        "fallbacks": wp.zeros((height, width), dtype=wp.int32, device=dev),
+        "valid": wp.zeros((height, width), dtype=wp.int32, device=dev),
+        "rays": wp.zeros((height, width), dtype=wp.int32, device=dev),
+        "border": wp.zeros((height, width), dtype=wp.int32, device=dev),
+        "inside": wp.zeros((height, width), dtype=wp.int32, device=dev),
+    }
+    rasterizer = UVRasterizer(low, width, height, config.samples, dev)
+    kernel_args = [
+        low_arrays["positions"], low_arrays["ray_normals"], low_arrays["frame_normals"], low_arrays["tangents"],
+        low_arrays["cage"], int(cage is not None), high_bvh.id, high_normals_wp,
+        int(config.high_normals == "face"), float(front), float(rear), POLICIES[config.policy],
+        int(config.ignore_backfaces), int(config.closest_if_miss),
+    ]
+    outputs = [out[k] for k in ("normal_os", "normal_ts", "height", "hits", "fallbacks", "valid", "rays", "border",
+                                "inside")]
+
+    chunk_rows, threads = _chunking(config, width, height, dev)
+    chunks = [(r, min(chunk_rows, height - r)) for r in range(0, height, chunk_rows)]
+    local = threading.local()
+
+    def run_chunk(chunk: tuple[int, int]) -> int:
+        row0, rows = chunk
+        arrays = getattr(local, "arrays", None)
+        if arrays is None:
+            arrays = local.arrays = rasterizer.allocate(chunk_rows)
+        rasterizer.rasterize_rows(row0, rows, arrays)
+        wp.launch(bake_kernels.bake_texels_kernel, dim=(rows, width),
+                  inputs=[arrays["face"], arrays["bary"], arrays["count"], arrays["border"], row0, *kernel_args],
+                  outputs=outputs, device=dev)
+        if dev.is_cuda:
+            wp.synchronize_device(dev)
+        return rows
+
+    done = 0
+    # The first chunk runs here so every module is compiled and loaded before threads start.
+    done += run_chunk(chunks[0])
+    if progress:
+        progress(done, height)
+    if threads > 1 and len(chunks) > 1:
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            for rows in pool.map(run_chunk, chunks[1:]):
+                done += rows
+                if progress:
+                    progress(done, height)
+    else:
+        for chunk in chunks[1:]:
+            done += run_chunk(chunk)
+            if progress:
+                progress(done, height)
+    t_trace = time.perf_counter()
+
+    result = _finish(out, config, maps, front, rear, width, height, dev)
+    t_end = time.perf_counter()
+    rays = int(out["rays"].numpy().sum(dtype=np.int64))
+    result.info.update({
+        "settings": _settings(config, front, rear, maps, cage is not None),
+        "low": {"name": low.name, "triangles": low.n_faces, "uv_charts": atlas_info.n_charts,
+                "uv_source": atlas_info.source},
+        "high": {"name": high.name, "triangles": high.n_faces,
+                 "normals": "file" if (config.high_normals == "auto" and high.has_normals) else
+                 ("face" if config.high_normals == "face" else "smooth")},
+        "device": str(dev.alias),
+        "device_name": dev.name,
+        "rays_cast": rays,
+        "seconds": {"total": t_end - t_start, "trace": t_trace - t_start, "finish": t_end - t_trace},
+        "mrays_per_second": rays / max(t_trace - t_start, 1e-9) / 1e6,
+        "chunks": len(chunks),
+        "threads": threads,
+    })
+    return result
+
+
+# ----------------------------------------------------------------------------- checks
+def _search_distances(low: Mesh, config: BakeConfig) -> tuple[float, float]:
+    default = DEFAULT_DISTANCE_FRACTION * low.diagonal()
+    front = default if config.front is None else config.front
+    rear = default if config.rear is None else config.rear
+    for name, value in (("front", front), ("rear", rear)):
+        if not np.isfinite(value) or value <= 0:
+            raise InputError(f"search distance {name} must be > 0 mesh units, got {value}")
+    return float(front), float(rear)
+
+
+def _check_config(config: BakeConfig, cage: Mesh | None, low: Mesh) -> tuple[str, ...]:
+    maps = tuple(dict.fromkeys(config.maps))
+    unknown = [m for m in maps if m not in MAP_NAMES]
+    if unknown:
+        raise InputError(f"unknown map {unknown[0]!r}; choose from {', '.join(MAP_NAMES)}")
+    if not maps:
+        raise InputError("no maps requested")
+    if config.policy not in POLICIES:
+        raise InputError(f"unknown ray policy {config.policy!r}; choose {' or '.join(POLICIES)}")
+    if config.high_normals not in HIGH_NORMAL_SOURCES:
+        raise InputError(f"high_normals must be one of {', '.join(HIGH_NORMAL_SOURCES)}")
+    if config.padding is not None and config.padding < 0:
+        raise InputError(f"padding must be ≥ 0 texels, got {config.padding}")
+    if config.horizon_directions < 1:
+        raise InputError("horizon_directions must be ≥ 1")
+    if cage is not None and (cage.n_faces != low.n_faces or not np.array_equal(cage.faces, low.faces)):
+        raise InputError(
+            f"cage {cage.name!r} must have the low mesh's topology: {cage.n_faces} triangles / "
+            f"{cage.n_vertices} vertices vs {low.n_faces} / {low.n_vertices}, and the same faces"
+        )
+    return maps
+
+
+def estimate_memory(width: int, height: int, samples: int, chunk_rows: int | None = None) -> int:
+    """Bytes of device memory a bake needs: full-size outputs plus one chunk's texel map."""
+    per_texel_out = 3 * 4 + 3 * 4 + 4 + 6 * 4  # normals, height, counters and masks
+    rows = height if chunk_rows is None else min(chunk_rows, height)
+    per_sample = 4 + 8 + 4 + 4  # face, barycentrics, count, other
+    return width * height * per_texel_out + rows * width * samples * samples * per_sample
+
+
+def _check_memory(width: int, height: int, samples: int, dev) -> None:
+    need = estimate_memory(width, height, samples, chunk_rows=64)
+    host_need = width * height * 4 * 16  # host copies and dilation of every map
+    if dev.is_cuda:
+        free = dev.free_memory
+        if need > free:
+            raise InputError(f"a {width}×{height} bake needs about {need / 2**30:.1f} GiB on {dev.alias}, "
+                             f"which has {free / 2**30:.1f} GiB free")
+        need = 0
+    available = _available_host_memory()
+    if available is not None and need + host_need > available:
+        raise InputError(f"a {width}×{height} bake needs about {(need + host_need) / 2**30:.1f} GiB of memory, "
+                         f"this machine has {available / 2**30:.1f} GiB available")
+
+
+def _available_host_memory() -> int | None:
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError):
+        return None
+
+
+def _chunking(config: BakeConfig, width: int, height: int, dev) -> tuple[int, int]:
+    """Rows per chunk and worker threads: on CPU enough chunks to keep every core busy and
+    report progress; on CUDA big chunks (a GPU wants millions of threads per launch)."""
+    if dev.is_cuda:
+        threads = 1
+        budget = 1 << 28  # bytes of texel map per chunk
+    else:
+        threads = config.threads or os.cpu_count() or 1
+        budget = 1 << 24
+    per_row = width * config.samples * config.samples * 20
+    rows = config.chunk_rows or max(1, min(height, budget // max(per_row, 1)))
+    if not dev.is_cuda and config.chunk_rows is None:
+        rows = max(1, min(rows, -(-height // (8 * threads))))
+    return int(rows), int(threads)
+
+
+# ------------------------------------------------------------------------------ inputs
+def _low_arrays(low: Mesh, cage: Mesh | None, config: BakeConfig, dev) -> dict[str, wp.array]:
+    """Per-corner device arrays of the low mesh (flattened 3·face + corner)."""
+    tangents = compute_tangents(low, config.tangent_basis)
+
+    def corner(a: np.ndarray, dtype) -> wp.array:
+        return wp.array(np.ascontiguousarray(a.reshape(low.n_faces * 3, -1), dtype=np.float32), dtype=dtype,
+                        device=dev)
+
+    cage_pos = cage.corner_positions() if cage is not None else np.zeros((1, 3, 3))
+    return {
+        "positions": corner(low.corner_positions(), wp.vec3),
+        # rays follow the averaged normal so hard edges of the low mesh leave no gaps …
+        "ray_normals": corner(low.smooth_corner_normals(), wp.vec3),
+        # … while the tangent frame is the one the shader will use (file normals if any)
+        "frame_normals": corner(low.shading_normals(), wp.vec3),
+        "tangents": corner(tangents, wp.vec4),
+        "cage": wp.array(cage_pos.reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=dev),
+    }
+
+
+def _high_normals(high: Mesh, source: str) -> np.ndarray:
+    if source == "auto":
+        return high.shading_normals()
+    if source == "smooth":
+        return high.smooth_corner_normals()
+    return np.repeat(high.face_normals()[:, None, :], 3, axis=1)
+
+
+# ------------------------------------------------------------------------------ outputs
+def _finish(out, config, maps, front, rear, width, height, dev) -> MapSet:
+    valid = out["valid"].numpy()
+    hits = out["hits"].numpy()
+    fallbacks = out["fallbacks"].numpy()
+    inside = out["inside"].numpy() > 0
+    border = out["border"].numpy() > 0
+    coverage = np.where(inside, 1, np.where(border, 2, 0)).astype(np.uint8)
+    covered = valid > 0
+    miss = covered & (hits == 0) & (fallbacks == 0)
+    fallback = covered & (fallbacks > 0)
+    dilation = Dilation(covered, config.padding, device=dev) if config.padding != 0 else None
+
+    def pad(a: np.ndarray) -> np.ndarray:
+        return dilation.apply(a) if dilation is not None else a
+
+    normal_ts = pad(out["normal_ts"].numpy()) if "normal_tangent" in maps else None
+    normal_os = pad(out["normal_os"].numpy()) if "normal_object" in maps else None
+    h = out["height"].numpy()
+    found = covered & ~miss
+    h_min = float(h[found].min()) if found.any() else 0.0
+    h_max = float(h[found].max()) if found.any() else 0.0
+    height_map = pad(h) if ("height" in maps or "horizon" in maps) else None
+    n_cov = max(int(covered.sum()), 1)
+    info = {
+        "width": width,
+        "height": height,
+        "samples_per_texel": config.samples**2,
+        "coverage_percent": 100.0 * float(covered.sum()) / covered.size,
+        "miss_percent": 100.0 * float(miss.sum()) / n_cov,
+        "fallback_percent": 100.0 * float(fallback.sum()) / n_cov,
+        "height_range": [h_min, h_max],
+        "search": {"front": front, "rear": rear},
+    }
+    horizon = None
+    if "horizon" in maps:
+        raise InputError("horizon maps are not available yet")
+    return MapSet(
+        normal_tangent=normal_ts,
+        normal_object=normal_os,
+        height=height_map if "height" in maps else None,
+        coverage=coverage,
+        miss=miss,
+        fallback=fallback,
+        horizon=horizon,
+        info=info,
+    )
+
+
+def _settings(config: BakeConfig, front: float, rear: float, maps, has_cage: bool) -> dict:
+    settings = asdict(config)
+    settings.update(front=front, rear=rear, maps=list(maps), cage=has_cage,
+                    green=GreenConvention(config.green).value, tangent_basis=TangentBasis(config.tangent_basis).value)
+    return settings

@@ -1,0 +1,404 @@
+"""The `warpbump` command line: argument parsing → API → io. No numerics of its own.
+
+Every user mistake (missing file, corrupt input, impossible setting) ends with one line on stderr
+and exit code 2; nothing is left half-written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from .types import BorderMode, GreenConvention, InputError, WarpbumpError
+
+EPILOG = """\
+conventions: UV (0,0) is the bottom-left of a texture, image row 0 is its top; normal maps are
+linear (never sRGB), rgb = n/2 + 1/2, OpenGL green (+Y up) unless --green dx.
+Run 'warpbump COMMAND --help' for the options of a command."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="warpbump",
+        description="Surface detail for real-time graphics on NVIDIA Warp: bake, shade, displace.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"warpbump {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    info = sub.add_parser(
+        "info",
+        help="describe a mesh: counts, bounds, UV charts, overlaps, degenerate faces, tangent frames",
+        description="Load a mesh (OBJ, PLY, STL, glTF/GLB) and report what a baker needs to know: "
+        "vertex/triangle/polygon counts, bounds, UV charts and their texture-space use, "
+        "overlapping (stacked or mirrored) UV shells, degenerate and zero-UV-area faces, and "
+        "problems of its MikkTSpace tangent frame.",
+    )
+    info.add_argument("mesh", help="mesh file (.obj .ply .stl .glb .gltf)")
+    info.add_argument("--size", type=int, default=1024, help="texel resolution used to measure UV coverage "
+                      "and overlaps (default 1024)")
+    info.add_argument("--auto-uv", action="store_true", help="unwrap with xatlas when the mesh has no UVs")
+    info.add_argument("--json", action="store_true", help="print the report as JSON")
+    info.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
+
+    nfh = sub.add_parser(
+        "normals-from-height",
+        help="turn a height map into a tangent-space normal map",
+        description="Central differences of a height map give a tangent-space normal per texel: "
+        "N = (2Δx, 0, h(x+1,y) − h(x−1,y)) × (0, 2Δy, h(x,y+1) − h(x,y−1)). The height is read "
+        "as grey (the first channel of a colour image), in [0, 1] for PNG or raw values for EXR.",
+        epilog="examples:\n  warpbump normals-from-height height.png --out normal.png --strength 4\n"
+        "  warpbump normals-from-height disp.exr --out n.png --units world --texel-size 0.001\n"
+        "  warpbump normals-from-height --demo --out demo_normal.png",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    nfh.add_argument("height", nargs="?", help="height map (.png 8/16-bit or .exr)")
+    nfh.add_argument("--demo", action="store_true", help="use the built-in procedural height field")
+    nfh.add_argument("--out", "-o", required=True, help="output normal map (.png or .exr)")
+    nfh.add_argument("--strength", type=float, default=1.0,
+                     help="height scale: with --units texels, a height step of 1 equals `strength` texels "
+                     "(default 1)")
+    nfh.add_argument("--units", choices=("texels", "world"), default="texels",
+                     help="texels: height × strength is measured in texels (default); world: height is in "
+                     "world units and --texel-size gives the texel spacing")
+    nfh.add_argument("--texel-size", type=float, default=None,
+                     help="world units per texel for --units world (default 1/width)")
+    nfh.add_argument("--border", choices=[b.value for b in BorderMode], default="wrap",
+                     help="outside the image: wrap (tiling textures, default) or clamp")
+    _add_normal_map_output_options(nfh)
+    nfh.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
+
+    bk = sub.add_parser(
+        "bake",
+        help="bake a high-poly mesh onto a low-poly mesh's UV atlas (normal, height, masks)",
+        description="For every texel of the low mesh's UV atlas (and each N×N sub-sample) rays search "
+        "along the low mesh's smoothed normal, in front and behind within --front/--rear (or from a "
+        "--cage towards the low surface), for the closest hit on the high mesh. Writes tangent-space "
+        "(MikkTSpace) and object-space normal maps, a height map (signed distance in mesh units, EXR, "
+        "plus a normalised 16-bit PNG), coverage and miss masks, and bake.json with every setting "
+        "and statistic.",
+        epilog="example:\n  warpbump bake --high sculpt.obj --low game.obj --out maps --size 2048 --samples 2",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    bk.add_argument("--high", required=True, help="high-poly mesh (source of detail)")
+    bk.add_argument("--low", required=True, help="low-poly mesh with UVs (target)")
+    bk.add_argument("--out", "-o", required=True, help="output directory")
+    bk.add_argument("--size", type=int, default=2048, help="texture width in texels (default 2048)")
+    bk.add_argument("--height-px", type=int, default=None, dest="height_px",
+                    help="texture height in texels (default: same as --size)")
+    bk.add_argument("--samples", type=int, default=1, choices=(1, 2, 4, 8),
+                    help="N: N×N stratified sub-samples per texel (default 1)")
+    bk.add_argument("--front", type=float, default=None,
+                    help="search distance in front of the low surface, mesh units (default 2%% of the low "
+                    "mesh's bounding-box diagonal)")
+    bk.add_argument("--rear", type=float, default=None, help="search distance behind the low surface (same default)")
+    bk.add_argument("--cage", default=None, help="cage mesh with the low mesh's topology: rays go from the cage "
+                    "towards the low surface")
+    bk.add_argument("--policy", choices=("nearest", "outermost"), default="nearest",
+                    help="which hit wins: nearest to the low surface (default) or outermost from the front offset")
+    bk.add_argument("--ignore-backfaces", action="store_true", help="skip high faces facing away from the low normal")
+    bk.add_argument("--closest-if-miss", action="store_true",
+                    help="where all rays miss, use the closest high surface point (marked in fallback.png)")
+    bk.add_argument("--high-normals", choices=("auto", "smooth", "face"), default="auto",
+                    help="high-mesh normals: the file's if any, else smooth (auto, default); smooth; or face")
+    bk.add_argument("--maps", nargs="+", default=None, metavar="MAP",
+                    help="maps to bake: normal_tangent normal_object height coverage miss horizon "
+                    "(default: all but horizon)")
+    bk.add_argument("--padding", default="16", help="dilate maps N texels past chart borders, or 'full' (default 16)")
+    bk.add_argument("--auto-uv", action="store_true", help="unwrap a low mesh without UVs with xatlas")
+    _add_normal_map_output_options(bk)
+    bk.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
+    bk.add_argument("--quiet", "-q", action="store_true", help="no progress display")
+
+    demo = sub.add_parser(
+        "demo",
+        help="run the built-in demo (no input files needed) and say where the pictures are",
+        description="Build a procedural height field, turn it into a normal map and write both, "
+        "as a first look at warpbump.",
+    )
+    demo.add_argument("--out", default="warpbump-demo", help="output directory (default ./warpbump-demo)")
+    demo.add_argument("--size", type=int, default=512, help="image size in texels (default 512)")
+    demo.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
+    return parser
+
+
+def _add_normal_map_output_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--green", choices=[g.value for g in GreenConvention], default="gl",
+                        help="green channel: gl = OpenGL/Blender/glTF +Y (default), dx = DirectX/Unreal −Y")
+    parser.add_argument("--bit-depth", type=int, choices=(8, 16), default=16,
+                        help="PNG bit depth (default 16)")
+    parser.add_argument("--dither", action="store_true", help="dither when writing 8-bit PNG")
+
+
+# ------------------------------------------------------------------------------ commands
+def cmd_info(args: argparse.Namespace) -> int:
+    report = mesh_report(args.mesh, size=args.size, auto_uv=args.auto_uv, device=args.device)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(format_report(report))
+    return 0
+
+
+def mesh_report(path: str, *, size: int = 1024, auto_uv: bool = False, device: str | None = None) -> dict:
+    """Everything `warpbump info` prints, as a JSON-ready dict."""
+    import numpy as np
+
+    from . import atlas, tangents
+    from .io.meshes import load_mesh
+
+    mesh = load_mesh(path)
+    lo, hi = mesh.bounds()
+    diag = mesh.diagnose()
+    report: dict = {
+        "file": str(path),
+        "vertices": mesh.n_vertices,
+        "triangles": mesh.n_faces,
+        "polygons": mesh.n_polygons,
+        "bounds": {"min": lo.tolist(), "max": hi.tolist(), "diagonal": float(np.linalg.norm(hi - lo))},
+        "normals": "from file (per corner)" if mesh.has_normals else "none in file (smooth normals computed)",
+        "degenerate_faces": _ids(diag.degenerate_faces),
+        "unused_vertices": diag.unused_vertices,
+        "warnings": list(mesh.metadata.get("warnings", [])),
+    }
+    if not mesh.has_uvs and not auto_uv:
+        report["uv"] = None
+        report["warnings"].append("no texture coordinates: baking needs UVs (use --auto-uv to generate them)")
+        return report
+    mesh, info = atlas.ensure_uvs(mesh, auto_uv=auto_uv, resolution=size)
+    diag = mesh.diagnose()
+    texels = atlas.rasterize_texels(mesh, size, device=device)
+    overlaps = atlas.find_overlaps(mesh, texels)
+    report["uv"] = {
+        "source": info.source,
+        "charts": info.n_charts,
+        "uv_area": info.uv_area,
+        "texel_utilisation": float(np.count_nonzero(texels.covered)) / texels.covered.size,
+        "resolution": size,
+        "faces_outside_unit_square": info.outside_unit_square,
+        "zero_uv_area_faces": _ids(diag.zero_uv_area_faces),
+        "mirrored_faces": int(len(diag.mirrored_uv_faces)),
+        "overlaps": {
+            "texels": overlaps.texels,
+            "fraction": overlaps.fraction,
+            "chart_pairs": [
+                {"charts": pair.tolist(), "kind": "mirrored" if m else "stacked"}
+                for pair, m in zip(overlaps.chart_pairs, overlaps.mirrored, strict=True)
+            ][:50],
+        },
+    }
+    if info.xatlas_utilization is not None:
+        report["uv"]["xatlas_utilisation"] = info.xatlas_utilization
+    frame = tangents.compute_tangents(mesh)
+    report["tangent_frame"] = tangents.tangent_frame_problems(mesh, frame)
+    return report
+
+
+def _ids(ids, limit: int = 20) -> dict:
+    ids = [int(i) for i in ids]
+    return {"count": len(ids), "first": ids[:limit]}
+
+
+def format_report(r: dict) -> str:
+    lines = [
+        f"{r['file']}",
+        f"  geometry   {r['vertices']} vertices, {r['triangles']} triangles from {r['polygons']} polygons",
+        "  bounds     min ({}) max ({}), diagonal {:.6g}".format(
+            ", ".join(f"{v:.6g}" for v in r["bounds"]["min"]),
+            ", ".join(f"{v:.6g}" for v in r["bounds"]["max"]),
+            r["bounds"]["diagonal"],
+        ),
+        f"  normals    {r['normals']}",
+        f"  degenerate {_count_line(r['degenerate_faces'])}",
+    ]
+    uv = r.get("uv")
+    if uv:
+        ov = uv["overlaps"]
+        kinds = {p["kind"] for p in ov["chart_pairs"]}
+        lines += [
+            f"  uv         {uv['charts']} chart(s) ({uv['source']}), UV area {uv['uv_area']:.4f}, "
+            f"{100 * uv['texel_utilisation']:.1f}% of texels used at {uv['resolution']}²",
+            f"  uv faces   zero-area {_count_line(uv['zero_uv_area_faces'])}; mirrored {uv['mirrored_faces']}; "
+            f"outside [0,1]² {uv['faces_outside_unit_square']}",
+            f"  overlaps   {ov['texels']} texels ({100 * ov['fraction']:.2f}% of covered)"
+            + (f", {len(ov['chart_pairs'])} chart pair(s): {', '.join(sorted(kinds))}" if ov["texels"] else ""),
+        ]
+        tf = r["tangent_frame"]
+        lines.append("  tangents   " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in tf.items()))
+    for w in r["warnings"]:
+        lines.append(f"  warning    {w}")
+    return "\n".join(lines)
+
+
+def _count_line(d: dict) -> str:
+    if not d["count"]:
+        return "none"
+    more = " …" if d["count"] > len(d["first"]) else ""
+    return f"{d['count']} (faces {', '.join(map(str, d['first']))}{more})"
+
+
+def cmd_normals_from_height(args: argparse.Namespace) -> int:
+    from . import heightfield
+    from .io import images
+
+    if args.demo == bool(args.height):
+        raise InputError("give either a height map file or --demo")
+    if args.demo:
+        height = heightfield.demo_height_field(512)
+        source = "built-in demo height field"
+    else:
+        height = images.read_image(args.height)
+        if height.ndim == 3:
+            height = height[..., 0]
+        source = args.height
+    texel = None
+    if args.units == "world":
+        ts = args.texel_size if args.texel_size is not None else 1.0 / height.shape[1]
+        texel = (ts, ts)
+    elif args.texel_size is not None:
+        raise InputError("--texel-size only applies with --units world")
+    start = time.perf_counter()
+    normals = heightfield.normals_from_height(
+        height, strength=args.strength, units=args.units, texel_size=texel, border=args.border, device=args.device
+    )
+    _write_normal_map(args.out, normals, args)
+    h, w = height.shape
+    print(f"{args.out}: {w}×{h} normal map from {source} ({args.green.upper()} green, "
+          f"{_depth_text(args)}) in {time.perf_counter() - start:.2f} s")
+    return 0
+
+
+def _write_normal_map(out: str, normals, args: argparse.Namespace) -> None:
+    from .encoding import encode_normals
+    from .io import images
+
+    rgb = encode_normals(normals, green=args.green)
+    if str(out).lower().endswith(".png"):
+        images.write_image(out, rgb, bit_depth=args.bit_depth, dither=args.dither)
+    else:
+        images.write_image(out, rgb)
+
+
+def _depth_text(args: argparse.Namespace) -> str:
+    if str(args.out).lower().endswith(".exr"):
+        return "EXR float"
+    return f"{args.bit_depth}-bit PNG" + (", dithered" if args.dither else "")
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from . import heightfield
+    from .encoding import encode_normals
+    from .io import images
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"demo output {out} exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    height = heightfield.demo_height_field(args.size)
+    normals = heightfield.normals_from_height(height, strength=8.0, device=args.device)
+    images.write_image(out / "height.png", height, bit_depth=16)
+    images.write_image(out / "normal.png", encode_normals(normals), bit_depth=16)
+    images.write_image(out / "normal_8bit.png", encode_normals(normals), bit_depth=8, dither=True)
+    print(f"warpbump demo: {args.size}×{args.size} height field → tangent-space normal map "
+          f"in {time.perf_counter() - start:.2f} s")
+    for name in ("height.png", "normal.png", "normal_8bit.png"):
+        print(f"  {out / name}")
+    return 0
+
+
+def cmd_bake(args: argparse.Namespace) -> int:
+    from .bake import DEFAULT_MAPS, BakeConfig, bake
+    from .io.maps import save_maps
+    from .io.meshes import load_mesh
+
+    padding = None if str(args.padding).lower() in ("full", "none", "inf") else _int_arg("--padding", args.padding)
+    config = BakeConfig(
+        size=args.size, height=args.height_px, samples=args.samples, front=args.front, rear=args.rear,
+        policy=args.policy, ignore_backfaces=args.ignore_backfaces, closest_if_miss=args.closest_if_miss,
+        high_normals=args.high_normals, maps=tuple(args.maps) if args.maps else DEFAULT_MAPS, padding=padding,
+        green=GreenConvention(args.green), auto_uv=args.auto_uv, device=args.device,
+    )
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"output {out} exists and is not a directory")
+    high = load_mesh(args.high)
+    low = load_mesh(args.low)
+    cage = load_mesh(args.cage) if args.cage else None
+    meter = ProgressMeter("baking", enabled=not args.quiet)
+    maps = bake(high, low, config, cage=cage, progress=meter.update)
+    meter.close()
+    save_maps(maps, out, green=args.green, bit_depth=args.bit_depth, dither=args.dither)
+    i = maps.info
+    print(f"{out}: {i['width']}×{i['height']} × {i['samples_per_texel']} spp, coverage {i['coverage_percent']:.1f}%, "
+          f"miss {i['miss_percent']:.3f}%, {i['rays_cast'] / 1e6:.2f} Mrays in {i['seconds']['total']:.2f} s "
+          f"({i['mrays_per_second']:.2f} Mrays/s) on {i['device']} ({i['device_name']})")
+    return 0
+
+
+def _int_arg(name: str, text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise InputError(f"{name} must be an integer or 'full', got {text!r}") from None
+
+
+class ProgressMeter:
+    """A one-line progress display on stderr, shown only for work that lasts over a second and
+    only on a terminal (CI logs and pipes stay clean)."""
+
+    def __init__(self, label: str, *, enabled: bool = True, delay: float = 1.0):
+        self.label = label
+        self.enabled = enabled and sys.stderr.isatty()
+        self.start = time.perf_counter()
+        self.delay = delay
+        self.shown = False
+
+    def update(self, done: int, total: int) -> None:
+        elapsed = time.perf_counter() - self.start
+        if not self.enabled or elapsed < self.delay:
+            return
+        frac = done / max(total, 1)
+        eta = elapsed / frac - elapsed if frac > 0 else 0.0
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%  {elapsed:6.1f} s, ~{eta:5.1f} s left")
+        sys.stderr.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        if self.shown:
+            sys.stderr.write("\r" + " " * 79 + "\r")
+            sys.stderr.flush()
+
+
+COMMANDS = {"bake": cmd_bake, "info": cmd_info, "normals-from-height": cmd_normals_from_height, "demo": cmd_demo}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        return COMMANDS[args.command](args)
+    except WarpbumpError as exc:
+        print(f"warpbump {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"warpbump {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+if __name__ == "__main__":
+    sys.exit(main())

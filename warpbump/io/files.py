@@ -1,0 +1,101 @@
+"""File-system helpers shared by every writer and reader: atomic outputs and input checks."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+from ..types import InputError
+
+
+def check_input_file(path: str | os.PathLike, extensions: tuple[str, ...], *, what: str) -> Path:
+    """Return `path` as a Path after checking it names a readable file with a known extension.
+
+    Raises:
+        InputError: missing file, a directory, or an extension not in `extensions`.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{what} file not found: {path}")
+    if path.is_dir():
+        raise InputError(f"{what} path is a directory, not a file: {path}")
+    if path.suffix.lower() not in extensions:
+        raise InputError(
+            f"unsupported {what} format {path.suffix or '(no extension)'} for {path}; "
+            f"use one of {', '.join(extensions)}"
+        )
+    if not os.access(path, os.R_OK):
+        raise InputError(f"cannot read {what} file (permission denied): {path}")
+    return path
+
+
+def check_output_dir(path: str | os.PathLike) -> Path:
+    """Check that the directory that will hold `path` exists and is writable."""
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise InputError(f"cannot write {path}: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"cannot write {path}: directory {parent} is not writable")
+    if path.is_dir():
+        raise InputError(f"cannot write {path}: it is a directory")
+    return path
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path next to `path`; on success it replaces `path` in one rename, on any
+    exception it is deleted, so a failed run never leaves a partial or corrupt output file.
+
+    The temporary name keeps the real suffix because some writers pick the format from it.
+    """
+    path = check_output_dir(path)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    # mkstemp creates 0600 files; give the result the usual permissions (umask applies).
+    umask = os.umask(0)
+    os.umask(umask)
+    with contextlib.suppress(OSError):
+        os.chmod(path, 0o666 & ~umask)
+
+
+@contextlib.contextmanager
+def staged_directory(out_dir: str | os.PathLike) -> Iterator[Path]:
+    """Yield a hidden staging directory inside `out_dir` for a set of output files. On success
+    every file is moved into `out_dir` (one rename each); on failure the staging directory is
+    removed, and so is `out_dir` if this call created it, so nothing partial is left."""
+    import shutil
+
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"output {out_dir} exists and is not a directory")
+    created = not out_dir.exists()
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot create output directory {out_dir}: {exc.strerror or exc}") from exc
+    if not os.access(out_dir, os.W_OK | os.X_OK):
+        raise InputError(f"output directory {out_dir} is not writable")
+    staging = Path(tempfile.mkdtemp(prefix=".staging.", dir=out_dir))
+    try:
+        yield staging
+        for item in sorted(staging.iterdir()):
+            os.replace(item, out_dir / item.name)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        if created:
+            with contextlib.suppress(OSError):
+                out_dir.rmdir()
+        raise
+    shutil.rmtree(staging, ignore_errors=True)

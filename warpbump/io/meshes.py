@@ -1,0 +1,305 @@
+"""Mesh files → `Mesh` and back.
+
+OBJ is read by a small reader of our own because it is the format that carries per-corner data
+natively (``f v/vt/vn``) and because we want to choose the triangulation of quads: by default a
+quad is split along its shorter UV diagonal (ties: shorter 3-D diagonal), the rule MikkTSpace uses
+internally, so tangents computed here match tools that feed quads to MikkTSpace. PLY, STL and
+glTF/GLB go through trimesh (loaded with ``process=False`` so nothing is merged or reordered) and
+their per-vertex attributes become per-corner ones. Bit-identical positions are welded so every
+mesh has explicit topology; UVs and normals stay per corner, so seams and hard edges survive.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..mesh import Mesh, weld_positions
+from ..types import InputError
+from .files import atomic_output, check_input_file
+
+MESH_EXTENSIONS = (".obj", ".ply", ".stl", ".glb", ".gltf")
+TRIANGULATIONS = ("mikktspace", "fan")
+
+
+def load_mesh(path: str | os.PathLike, *, triangulation: str = "mikktspace") -> Mesh:
+    """Load a mesh file into a `Mesh`.
+
+    Args:
+        path: an .obj, .ply, .stl, .glb or .gltf file. Scenes (several meshes, glTF node
+            transforms) are flattened into one mesh in the scene's world space.
+        triangulation: how OBJ quads are split: "mikktspace" (shorter UV diagonal) or "fan"
+            (corner 0 to every other corner, what most exporters do). N-gons are always fanned.
+
+    Raises:
+        InputError: missing, unreadable or corrupt file; unsupported format; empty mesh;
+            NaN/inf vertices; out-of-range indices.
+    """
+    path = check_input_file(path, MESH_EXTENSIONS, what="mesh")
+    if triangulation not in TRIANGULATIONS:
+        raise InputError(f"unknown triangulation {triangulation!r}; choose one of {', '.join(TRIANGULATIONS)}")
+    name = path.stem
+    try:
+        if path.suffix.lower() == ".obj":
+            mesh = _load_obj(path, name, triangulation)
+        else:
+            mesh = _load_with_trimesh(path, name)
+    except InputError:
+        raise
+    except (ValueError, IndexError, KeyError, TypeError, OSError, UnicodeDecodeError, AttributeError) as exc:
+        raise InputError(f"cannot read mesh {path}: {_one_line(exc)}") from exc
+    mesh.metadata["source"] = str(path)
+    return mesh
+
+
+def save_mesh(mesh: Mesh, path: str | os.PathLike) -> Path:
+    """Write `mesh` to .obj (per-corner UVs and normals kept as they are), or to .ply / .glb /
+    .gltf / .stl through trimesh (corners with distinct attributes become distinct vertices).
+
+    The write is atomic: on failure no partial file is left behind.
+    """
+    path = Path(path)
+    ext = path.suffix.lower()
+    if ext not in MESH_EXTENSIONS:
+        raise InputError(f"cannot write {path}: unsupported mesh format {ext or '(none)'}; use one of "
+                         f"{', '.join(MESH_EXTENSIONS)}")
+    with atomic_output(path) as tmp:
+        if ext == ".obj":
+            tmp.write_text(_format_obj(mesh))
+        else:
+            _to_trimesh(mesh).export(str(tmp), file_type=ext[1:])
+    return path
+
+
+# ---------------------------------------------------------------------------------------- OBJ
+def _load_obj(path: Path, name: str, triangulation: str) -> Mesh:
+    positions, uvs, normals = [], [], []
+    polygons: list[list[tuple[int, int, int]]] = []
+    with open(path, encoding="utf-8", errors="strict") as fh:
+        for lineno, line in enumerate(fh, start=1):
+            parts = line.split()
+            if not parts:
+                continue
+            tag = parts[0]
+            try:
+                if tag == "v":
+                    positions.append((float(parts[1]), float(parts[2]), float(parts[3])))
+                elif tag == "vt":
+                    uvs.append((float(parts[1]), float(parts[2]) if len(parts) > 2 else 0.0))
+                elif tag == "vn":
+                    normals.append((float(parts[1]), float(parts[2]), float(parts[3])))
+                elif tag == "f":
+                    corners = [_obj_corner(tok, len(positions), len(uvs), len(normals)) for tok in parts[1:]]
+                    if len(corners) < 3:
+                        raise ValueError("a face needs at least 3 corners")
+                    polygons.append(corners)
+            except (ValueError, IndexError) as exc:
+                raise InputError(f"cannot read mesh {path}: line {lineno}: {_one_line(exc)}") from exc
+    if not polygons:
+        raise InputError(f"mesh {path} has no faces")
+    corners = np.array([c for poly in polygons for c in poly], dtype=np.int64)  # (K, 3) v, vt, vn
+    sizes = np.array([len(p) for p in polygons], dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    pos = np.array(positions, dtype=np.float64).reshape(-1, 3)
+    uv_table = np.array(uvs, dtype=np.float64).reshape(-1, 2)
+    tri_corner, tri_polygon = _triangulate(sizes, starts, corners, pos, uv_table, triangulation)
+
+    has_uv = bool((corners[:, 1] >= 0).all()) and len(uv_table) > 0
+    has_n = bool((corners[:, 2] >= 0).all()) and len(normals) > 0
+    welded, inverse = weld_positions(pos) if len(pos) else (pos, np.zeros(0, np.int64))
+    faces = inverse[corners[tri_corner, 0]]
+    corner_uvs = uv_table[corners[tri_corner, 1]] if has_uv else None
+    corner_normals = np.array(normals, dtype=np.float64)[corners[tri_corner, 2]] if has_n else None
+    mesh = Mesh(welded, faces, corner_uvs, corner_normals, tri_polygon, name=name)
+    mesh.metadata["polygon_sizes"] = sizes
+    if (corners[:, 1] >= 0).any() and not has_uv:
+        mesh.metadata["warnings"] = ["some faces have texture coordinates and some do not; UVs ignored"]
+    return mesh
+
+
+def _obj_corner(token: str, nv: int, nt: int, nn: int) -> tuple[int, int, int]:
+    """'v', 'v/vt', 'v//vn' or 'v/vt/vn' (1-based, negative = relative) → 0-based (v, vt, vn), -1 if absent."""
+    fields = token.split("/")
+    out = []
+    for k, count in enumerate((nv, nt, nn)):
+        text = fields[k] if k < len(fields) else ""
+        if not text:
+            if k == 0:
+                raise ValueError(f"face corner {token!r} has no vertex index")
+            out.append(-1)
+            continue
+        i = int(text)
+        i = i - 1 if i > 0 else count + i
+        if not 0 <= i < count:
+            raise ValueError(f"face corner {token!r} refers to an element that does not exist")
+        out.append(i)
+    return out[0], out[1], out[2]
+
+
+def _triangulate(sizes, starts, corners, pos, uv_table, triangulation):
+    """Split polygons into triangles. Returns (corner index per triangle corner (T, 3) into
+    ``corners``, source polygon per triangle (T,))."""
+    tris, owner = [], []
+    for poly, (start, size) in enumerate(zip(starts.tolist(), sizes.tolist(), strict=True)):
+        idx = list(range(start, start + size))
+        if size == 4 and triangulation == "mikktspace" and _quad_split_13(corners[idx], pos, uv_table):
+            tris += [(idx[0], idx[1], idx[3]), (idx[1], idx[2], idx[3])]
+        else:
+            tris += [(idx[0], idx[k], idx[k + 1]) for k in range(1, size - 1)]
+        owner += [poly] * (size - 2)
+    return np.array(tris, dtype=np.int64), np.array(owner, dtype=np.int64)
+
+
+def _quad_split_13(quad_corners: np.ndarray, pos: np.ndarray, uv_table: np.ndarray) -> bool:
+    """MikkTSpace's quad rule: split along 1-3 when that UV diagonal is shorter (ties: the 3-D
+    diagonal decides; if that ties too, 0-2)."""
+    if (quad_corners[:, 1] >= 0).all() and len(uv_table):
+        t = uv_table[quad_corners[:, 1]].astype(np.float32)
+        d02, d13 = np.sum((t[2] - t[0]) ** 2), np.sum((t[3] - t[1]) ** 2)
+        if d02 != d13:
+            return bool(d13 < d02)
+    p = pos[quad_corners[:, 0]].astype(np.float32)
+    return bool(np.sum((p[3] - p[1]) ** 2) < np.sum((p[2] - p[0]) ** 2))
+
+
+def _format_obj(mesh: Mesh) -> str:
+    lines = [f"# warpbump mesh {mesh.name}: {mesh.n_vertices} vertices, {mesh.n_faces} triangles"]
+    lines += [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in mesh.positions]
+    face_vt = face_vn = None
+    if mesh.corner_uvs is not None:
+        table, face_vt = np.unique(mesh.corner_uvs.reshape(-1, 2), axis=0, return_inverse=True)
+        lines += [f"vt {u:.9g} {v:.9g}" for u, v in table]
+        face_vt = face_vt.reshape(-1, 3) + 1
+    if mesh.corner_normals is not None:
+        table, face_vn = np.unique(mesh.corner_normals.reshape(-1, 3), axis=0, return_inverse=True)
+        lines += [f"vn {x:.9g} {y:.9g} {z:.9g}" for x, y, z in table]
+        face_vn = face_vn.reshape(-1, 3) + 1
+    faces = mesh.faces + 1
+    for f in range(mesh.n_faces):
+        corner = []
+        for k in range(3):
+            v = str(faces[f, k])
+            if face_vt is not None and face_vn is not None:
+                v += f"/{face_vt[f, k]}/{face_vn[f, k]}"
+            elif face_vt is not None:
+                v += f"/{face_vt[f, k]}"
+            elif face_vn is not None:
+                v += f"//{face_vn[f, k]}"
+            corner.append(v)
+        lines.append("f " + " ".join(corner))
+    return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------------------------- trimesh formats
+def _load_with_trimesh(path: Path, name: str) -> Mesh:
+    import trimesh
+
+    try:
+        loaded = trimesh.load(str(path), process=False)
+    except Exception as exc:  # trimesh raises many types for corrupt files
+        raise InputError(f"cannot read mesh {path}: {_one_line(exc)}") from exc
+    if isinstance(loaded, trimesh.Scene):
+        parts = [g for g in _scene_meshes(loaded)]
+    elif isinstance(loaded, trimesh.Trimesh):
+        parts = [loaded]
+    else:
+        parts = []
+    parts = [p for p in parts if len(p.faces)]
+    if not parts:
+        raise InputError(f"mesh {path} has no triangles")
+    positions, faces, uvs, normals = [], [], [], []
+    offset = 0
+    all_uv = all(_uv_of(p) is not None for p in parts)
+    all_n = all(_file_normals(p) is not None for p in parts)
+    for p in parts:
+        v = np.asarray(p.vertices, dtype=np.float64)
+        f = np.asarray(p.faces, dtype=np.int64)
+        positions.append(v)
+        faces.append(f + offset)
+        if all_uv:
+            uvs.append(_uv_of(p)[f])
+        if all_n:
+            normals.append(_file_normals(p)[f])
+        offset += len(v)
+    pos = np.concatenate(positions)
+    face_idx = np.concatenate(faces)
+    if not np.isfinite(pos).all():
+        bad = int(np.count_nonzero(~np.isfinite(pos).all(axis=1)))
+        raise InputError(f"mesh {path}: {bad} vertex position(s) are NaN or infinite")
+    welded, inverse = weld_positions(pos)
+    return Mesh(
+        welded,
+        inverse[face_idx],
+        np.concatenate(uvs) if all_uv else None,
+        np.concatenate(normals) if all_n else None,
+        name=name,
+    )
+
+
+def _scene_meshes(scene):
+    """Every mesh instance of a trimesh Scene, transformed into world space."""
+    import trimesh
+
+    out = []
+    for node in scene.graph.nodes_geometry:
+        transform, geom_name = scene.graph[node]
+        geom = scene.geometry[geom_name]
+        if not isinstance(geom, trimesh.Trimesh):
+            continue
+        uv, normals = _uv_of(geom), _file_normals(geom)
+        g = trimesh.Trimesh(geom.vertices.copy(), geom.faces.copy(), process=False)
+        g.apply_transform(transform)
+        if uv is not None:
+            g.visual = trimesh.visual.TextureVisuals(uv=uv)
+        if normals is not None:
+            rot = np.linalg.inv(transform[:3, :3]).T  # normals transform by the inverse transpose
+            g._wb_normals = normals @ rot.T
+        out.append(g)
+    return out
+
+
+def _uv_of(tm) -> np.ndarray | None:
+    uv = getattr(tm.visual, "uv", None)
+    if uv is None or len(uv) != len(tm.vertices):
+        return None
+    return np.asarray(uv, dtype=np.float64)
+
+
+def _file_normals(tm) -> np.ndarray | None:
+    """Vertex normals stored in the file, or None. trimesh computes normals lazily when asked, so
+    we look at what the loader put in its cache instead of asking (which would invent them)."""
+    n = getattr(tm, "_wb_normals", None)
+    if n is None:
+        n = tm._cache.cache.get("vertex_normals")
+    if n is None or len(n) != len(tm.vertices):
+        return None
+    return np.asarray(n, dtype=np.float64)
+
+
+def _to_trimesh(mesh: Mesh):
+    """Split corners into unique (position, uv, normal) vertices for vertex-attribute formats."""
+    import trimesh
+
+    keys = [mesh.faces.reshape(-1, 1).astype(np.float64)]
+    if mesh.corner_uvs is not None:
+        keys.append(mesh.corner_uvs.reshape(-1, 2))
+    if mesh.corner_normals is not None:
+        keys.append(mesh.corner_normals.reshape(-1, 3))
+    table, first, inverse = np.unique(np.hstack(keys), axis=0, return_index=True, return_inverse=True)
+    flat_vertex = mesh.faces.reshape(-1)[first]
+    tm = trimesh.Trimesh(
+        mesh.positions[flat_vertex],
+        inverse.reshape(-1, 3),
+        vertex_normals=mesh.corner_normals.reshape(-1, 3)[first] if mesh.corner_normals is not None else None,
+        process=False,
+    )
+    if mesh.corner_uvs is not None:
+        tm.visual = trimesh.visual.TextureVisuals(uv=mesh.corner_uvs.reshape(-1, 2)[first])
+    return tm
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__

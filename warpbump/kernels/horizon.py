@@ -1,0 +1,69 @@
+"""Horizon maps (Max 1988; Sloan & Cohen 2000), device code only.
+
+For each texel and each of K azimuths φ_k = 2πk/K (measured in tangent space from +u towards
++v; +v is *up* the image, i.e. towards decreasing row index), the horizon angle is the largest
+elevation, above the tangent plane, at which the height field around the texel is seen:
+
+    horizon_k = max(0, max_{j=1..R} atan2(h(p + j·d_k) − h(p), j·s))
+
+with d_k the unit texel step in direction φ_k, s the world size of one texel (mesh units), h in
+mesh units, and heights between texel centres read bilinearly. A light at elevation θ_L in that
+direction is shadowed when θ_L < horizon.
+"""
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def height_at(height: wp.array2d(dtype=float), fx: float, fy: float, wrap: int) -> float:
+    """Bilinear height at continuous texel coordinates (fx, fy) (texel centres at integers,
+    rows down), wrapping or clamping outside the image."""
+    rows = height.shape[0]
+    cols = height.shape[1]
+    x0f = wp.floor(fx)
+    y0f = wp.floor(fy)
+    tx = fx - x0f
+    ty = fy - y0f
+    x0 = int(x0f)
+    y0 = int(y0f)
+    x1 = x0 + 1
+    y1 = y0 + 1
+    if wrap != 0:
+        x0 = ((x0 % cols) + cols) % cols
+        x1 = ((x1 % cols) + cols) % cols
+        y0 = ((y0 % rows) + rows) % rows
+        y1 = ((y1 % rows) + rows) % rows
+    else:
+        x0 = wp.clamp(x0, 0, cols - 1)
+        x1 = wp.clamp(x1, 0, cols - 1)
+        y0 = wp.clamp(y0, 0, rows - 1)
+        y1 = wp.clamp(y1, 0, rows - 1)
+    top = height[y0, x0] * (1.0 - tx) + height[y0, x1] * tx
+    bottom = height[y1, x0] * (1.0 - tx) + height[y1, x1] * tx
+    return top * (1.0 - ty) + bottom * ty
+
+
+@wp.kernel
+def horizon_kernel(
+    height: wp.array2d(dtype=float),
+    texel_size: wp.array2d(dtype=float),
+    directions: int,
+    max_steps: int,
+    wrap: int,
+    out: wp.array3d(dtype=float),
+):
+    """dim = (H, W, K): horizon angle in radians of texel (y, x) in direction k (module doc)."""
+    y, x, k = wp.tid()
+    phi = 2.0 * wp.pi * float(k) / float(directions)
+    dx = wp.cos(phi)
+    dy = -wp.sin(phi)  # +v is up: rows decrease
+    h0 = height[y, x]
+    s = texel_size[y, x]
+    best = float(0.0)
+    for j in range(1, max_steps + 1):
+        fj = float(j)
+        h = height_at(height, float(x) + dx * fj, float(y) + dy * fj, wrap)
+        best = wp.max(best, wp.atan2(h - h0, fj * s))
+    out[y, x, k] = best
