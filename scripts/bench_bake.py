@@ -26,12 +26,12 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-import warp as wp  # noqa: E402
+import warp as wp
 
-from warpbump import _warp, procedural  # noqa: E402
-from warpbump.atlas import rasterize_texels  # noqa: E402
-from warpbump.bake import BakeConfig, bake  # noqa: E402
-from warpbump.kernels import bake as bake_kernels  # noqa: E402
+from warpbump import _warp, procedural
+from warpbump.atlas import rasterize_texels
+from warpbump.bake import BakeConfig, bake
+from warpbump.kernels import bake as bake_kernels
 
 
 def bare_ray_inputs(low, size: int, samples: int, device) -> tuple[np.ndarray, np.ndarray]:
@@ -62,8 +62,14 @@ def main() -> None:
     low = procedural.uv_sphere(1.0, 16, 32)
     t_build = time.perf_counter() - t0
     front = rear = 0.06
-    config = BakeConfig(size=args.size, samples=args.samples, front=front, rear=rear, device=str(dev),
-                        maps=("normal_tangent", "normal_object", "height", "coverage", "miss"))
+    config = BakeConfig(
+        size=args.size,
+        samples=args.samples,
+        front=front,
+        rear=rear,
+        device=str(dev),
+        maps=("normal_tangent", "normal_object", "height", "coverage", "miss"),
+    )
     bake(high, low, BakeConfig(size=64, samples=1, front=front, rear=rear, device=str(dev)))  # warm-up
     common = {
         "date": datetime.date.today().isoformat(),
@@ -81,11 +87,21 @@ def main() -> None:
         maps = bake(high, low, config)
         wall = time.perf_counter() - t
         info = maps.info
-        print(json.dumps({
-            "what": "bake", "seconds_end_to_end": round(wall, 3), "seconds_trace": round(info["seconds"]["trace"], 3),
-            "rays": info["rays_cast"], "mrays_per_s": round(info["rays_cast"] / info["seconds"]["trace"] / 1e6, 3),
-            "miss_percent": info["miss_percent"], "threads": info["threads"], **common,
-        }), flush=True)
+        print(
+            json.dumps(
+                {
+                    "what": "bake",
+                    "seconds_end_to_end": round(wall, 3),
+                    "seconds_trace": round(info["seconds"]["trace"], 3),
+                    "rays": info["rays_cast"],
+                    "mrays_per_s": round(info["rays_cast"] / info["seconds"]["trace"] / 1e6, 3),
+                    "miss_percent": info["miss_percent"],
+                    "threads": info["threads"],
+                    **common,
+                }
+            ),
+            flush=True,
+        )
 
     # the ceiling: the same rays, nothing but mesh_query_ray (both directions per sample)
     origins, dirs = bare_ray_inputs(low, args.size, args.samples, dev)
@@ -105,8 +121,13 @@ def main() -> None:
 
     def cast(k: int) -> None:
         a, b = bounds[k], bounds[k + 1]
-        wp.launch(bake_kernels.bare_rays_kernel, dim=int(b - a), inputs=[mesh.id, o[a:b], d[a:b], front],
-                  outputs=[t_out[a:b]], device=dev)
+        wp.launch(
+            bake_kernels.bare_rays_kernel,
+            dim=int(b - a),
+            inputs=[mesh.id, o[a:b], d[a:b], front],
+            outputs=[t_out[a:b]],
+            device=dev,
+        )
 
     cast(0)  # compile and warm up
     wp.synchronize_device(dev)
@@ -118,11 +139,20 @@ def main() -> None:
         wp.synchronize_device(dev)
         elapsed = time.perf_counter() - t
         best = elapsed if best is None else min(best, elapsed)
-    print(json.dumps({
-        "what": "bare_mesh_query_ray", "rays": len(o), "seconds": round(best, 4),
-        "mrays_per_s": round(len(o) / best / 1e6, 3), "bvh_build_seconds": round(t_bvh, 3),
-        "threads": workers, **common,
-    }), flush=True)
+    print(
+        json.dumps(
+            {
+                "what": "bare_mesh_query_ray",
+                "rays": len(o),
+                "seconds": round(best, 4),
+                "mrays_per_s": round(len(o) / best / 1e6, 3),
+                "bvh_build_seconds": round(t_bvh, 3),
+                "threads": workers,
+                **common,
+            }
+        ),
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

@@ -9,9 +9,9 @@ import pytest
 # A per-run kernel cache keeps parallel or repeated runs from sharing half-written modules.
 os.environ.setdefault("WARP_CACHE_PATH", os.path.join(os.path.dirname(__file__), "..", ".warpcache"))
 
-import warp as wp  # noqa: E402
+import warp as wp
 
-from warpbump import _warp  # noqa: E402
+from warpbump import _warp
 
 _warp.init()
 DEVICES = _warp.device_names()

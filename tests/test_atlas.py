@@ -16,9 +16,12 @@ def oracle_rasterize(mesh: Mesh, width: int, height: int, samples: int):
     Returns (face (H, W, S) lowest covering face or -1, count (H, W, S))."""
     p = atlas.sample_grid_uvs(width, height, samples).reshape(-1, 2)
     uv = mesh.corner_uvs.copy()
-    e = lambda a, b, q: (b[..., 0] - a[..., 0]) * (q[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (  # noqa: E731
-        q[..., 0] - a[..., 0]
-    )
+
+    def e(a, b, q):  # twice the signed area of (a, b, q)
+        return (b[..., 0] - a[..., 0]) * (q[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (
+            q[..., 0] - a[..., 0]
+        )
+
     cw = e(uv[:, 0], uv[:, 1], uv[:, 2]) < 0
     uv[cw] = uv[cw][:, [0, 2, 1]]
     a, b, c = (uv[None, :, k] for k in range(3))
@@ -69,8 +72,7 @@ def test_coverage_matches_independent_rasterisation(device, rng, samples):
 def test_barycentrics_reproduce_uv(device):
     mesh = procedural.uv_sphere(1.0, 12, 24)
     tm = atlas.rasterize_texels(mesh, 64, 64, samples=2, device=device)
-    inside = np.zeros_like(tm.face, dtype=bool)
-    face, count = oracle_rasterize(mesh, 64, 64, 2)
+    _, count = oracle_rasterize(mesh, 64, 64, 2)
     inside = count > 0
     err = np.abs(reconstruct_uv(mesh, tm) - tm.sample_uvs())[inside]
     assert err.max() < 1e-5

@@ -180,6 +180,19 @@ def test_supersampling_averages_decoded_normals(device):
     assert angle_deg(four.normal_tangent, fine.normal_tangent[::4, ::4]).mean() > 0.1  # they differ
 
 
+def test_horizon_map_from_baked_height(device):
+    """The baker's horizon maps are the horizon of its own height map in world units."""
+    from warpbump.horizon import horizon_map
+
+    high, _ = height_field_grid(100, amp=0.02, k=2)
+    low = procedural.plane(2.0, 1)  # 2 units wide: a texel is 2/48 mesh units
+    maps = bake(high, low, BakeConfig(size=48, maps=("height", "horizon"), horizon_distance=8, device=device))
+    assert maps.horizon.shape == (48, 48, 8) and maps.normal_tangent is None
+    expected = horizon_map(maps.height, 2.0 / 48, directions=8, max_distance=8, border="clamp", device=device)
+    np.testing.assert_allclose(maps.horizon, expected, atol=1e-4)
+    assert maps.horizon.max() > 0.1  # the bumps do cast horizons
+
+
 # ------------------------------------------------------------------------------ robustness
 def test_no_holes_on_vertex_aligned_rays(device):
     """Texel centres landing exactly on vertices and edges of the high mesh (the BVH traversal's
@@ -217,9 +230,12 @@ def test_outermost_policy_and_backface_rejection(device):
     sheet = procedural.plane(1.2, 2)
     top = sheet.replace(positions=sheet.positions + [0, 0, 0.01])
     bottom = sheet.replace(positions=sheet.positions + [0, 0, -0.005])
-    both = Mesh(np.concatenate([top.positions, bottom.positions]),
-                np.concatenate([top.faces, bottom.faces + top.n_vertices]), None,
-                np.concatenate([top.corner_normals, bottom.corner_normals]))
+    both = Mesh(
+        np.concatenate([top.positions, bottom.positions]),
+        np.concatenate([top.faces, bottom.faces + top.n_vertices]),
+        None,
+        np.concatenate([top.corner_normals, bottom.corner_normals]),
+    )
     low = procedural.plane(1.0, 1)
     cfg = dict(size=16, front=0.02, rear=0.02, device=device, padding=0)
     nearest = bake(both, low, BakeConfig(**cfg))
@@ -227,8 +243,12 @@ def test_outermost_policy_and_backface_rejection(device):
     assert np.allclose(nearest.height, -0.005, atol=1e-6)
     assert np.allclose(outer.height, 0.01, atol=1e-6)
     # flip the bottom sheet: with back-face rejection the nearest accepted hit is the top one
-    flipped = Mesh(both.positions, np.concatenate([top.faces, bottom.faces[:, ::-1] + top.n_vertices]), None,
-                   np.concatenate([top.corner_normals, -bottom.corner_normals]))
+    flipped = Mesh(
+        both.positions,
+        np.concatenate([top.faces, bottom.faces[:, ::-1] + top.n_vertices]),
+        None,
+        np.concatenate([top.corner_normals, -bottom.corner_normals]),
+    )
     rejected = bake(flipped, low, BakeConfig(ignore_backfaces=True, **cfg))
     assert np.allclose(rejected.height, 0.01, atol=1e-6)
 

@@ -21,8 +21,10 @@ def meshes(tmp_path):
     low = save_mesh(procedural.plane(1.0, 2), tmp_path / "low.obj")
     high_mesh = procedural.plane(1.0, 16)
     z = 0.01 * np.sin(6 * high_mesh.positions[:, 0])
-    high = save_mesh(high_mesh.replace(positions=high_mesh.positions + np.c_[0 * z, 0 * z, z], corner_normals=None),
-                     tmp_path / "high.ply")
+    high = save_mesh(
+        high_mesh.replace(positions=high_mesh.positions + np.c_[0 * z, 0 * z, z], corner_normals=None),
+        tmp_path / "high.ply",
+    )
     return {"box": box, "low": low, "high": high}
 
 
@@ -66,8 +68,9 @@ def test_info_flags_mirrored_overlap_and_missing_uvs(capsys, tmp_path):
 def test_normals_from_height_file_and_demo(capsys, tmp_path):
     h = np.zeros((32, 32), np.float32)
     write_image(tmp_path / "flat.png", h, bit_depth=16)
-    code, out, _ = run(capsys, "normals-from-height", tmp_path / "flat.png", "--out", tmp_path / "n.png",
-                       "--bit-depth", 8)
+    code, out, _ = run(
+        capsys, "normals-from-height", tmp_path / "flat.png", "--out", tmp_path / "n.png", "--bit-depth", 8
+    )
     assert code == 0 and "32×32" in out
     data, info = read_image_raw(tmp_path / "n.png")
     assert info["bit_depth"] == 8 and (data.reshape(-1, 3) == [128, 128, 255]).all()
@@ -77,12 +80,36 @@ def test_normals_from_height_file_and_demo(capsys, tmp_path):
 
 def test_bake_writes_every_map(capsys, tmp_path, meshes):
     out_dir = tmp_path / "maps"
-    code, out, _ = run(capsys, "bake", "--high", meshes["high"], "--low", meshes["low"], "--out", out_dir,
-                       "--size", 32, "--samples", 2, "--front", 0.05, "--rear", 0.05, "--quiet")
+    code, out, _ = run(
+        capsys,
+        "bake",
+        "--high",
+        meshes["high"],
+        "--low",
+        meshes["low"],
+        "--out",
+        out_dir,
+        "--size",
+        32,
+        "--samples",
+        2,
+        "--front",
+        0.05,
+        "--rear",
+        0.05,
+        "--quiet",
+    )
     assert code == 0 and "miss 0.000%" in out and "Mrays/s" in out
     names = sorted(p.name for p in out_dir.iterdir())
-    assert names == ["bake.json", "coverage.png", "height.exr", "height_normalized.png", "miss.png",
-                     "normal_object.png", "normal_tangent.png"]
+    assert names == [
+        "bake.json",
+        "coverage.png",
+        "height.exr",
+        "height_normalized.png",
+        "miss.png",
+        "normal_object.png",
+        "normal_tangent.png",
+    ]
     info = json.loads((out_dir / "bake.json").read_text())
     assert info["settings"]["samples"] == 2 and info["coverage_percent"] == 100.0
     assert info["rays_cast"] == 32 * 32 * 4 * 2
@@ -114,8 +141,16 @@ def test_bad_input_one_line_exit_2_nothing_written(capsys, tmp_path, meshes, arg
     (tmp_path / "nan.obj").write_text("v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n")
     (tmp_path / "empty.obj").write_text("# no faces\nv 0 0 0\n")
     nouv = save_mesh(procedural.plane(1.0, 2).replace(corner_uvs=None), tmp_path / "nouv.obj")
-    subst = {"missing": tmp_path / "missing.obj", "corrupt": tmp_path / "corrupt.obj", "nan": tmp_path / "nan.obj",
-             "empty": tmp_path / "empty.obj", "nouv": nouv, "out": tmp_path / "out", "tmp": tmp_path, **meshes}
+    subst = {
+        "missing": tmp_path / "missing.obj",
+        "corrupt": tmp_path / "corrupt.obj",
+        "nan": tmp_path / "nan.obj",
+        "empty": tmp_path / "empty.obj",
+        "nouv": nouv,
+        "out": tmp_path / "out",
+        "tmp": tmp_path,
+        **meshes,
+    }
     before = sorted(p.name for p in tmp_path.iterdir())
     code, _, err = run(capsys, *[a.format(**subst) for a in argv])
     assert_one_line_error(code, err, *needles)
@@ -124,8 +159,12 @@ def test_bad_input_one_line_exit_2_nothing_written(capsys, tmp_path, meshes, arg
 
 def test_console_script_has_no_traceback(tmp_path):
     """The installed entry point, as a separate process: clean one-line error and exit code 2."""
-    proc = subprocess.run([sys.executable, "-m", "warpbump.cli", "info", str(tmp_path / "nope.obj")],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "warpbump.cli", "info", str(tmp_path / "nope.obj")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "not found" in proc.stderr
     assert proc.stdout == ""
 

@@ -94,9 +94,9 @@ class AtlasInfo:
     xatlas_utilization: float | None = None
 
 
-def ensure_uvs(mesh: Mesh, *, auto_uv: bool = False, resolution: int = 1024, padding: int = 4) -> tuple[
-    Mesh, AtlasInfo
-]:
+def ensure_uvs(
+    mesh: Mesh, *, auto_uv: bool = False, resolution: int = 1024, padding: int = 4
+) -> tuple[Mesh, AtlasInfo]:
     """Return `mesh` with UVs, and a description of its atlas.
 
     Args:
@@ -243,10 +243,20 @@ class UVRasterizer:
         s = self.samples * self.samples
         common = [self._bvh.id, self._uvs, self.samples, self.width, self.height, row0]
         out["border"].zero_()
-        wp.launch(raster.rasterize_samples_kernel, dim=(rows, self.width, s), inputs=common,
-                  outputs=[out["face"], out["bary"], out["count"], out["other"]], device=self.device)
-        wp.launch(raster.rasterize_border_kernel, dim=(rows, self.width), inputs=common,
-                  outputs=[out["face"], out["bary"], out["border"]], device=self.device)
+        wp.launch(
+            raster.rasterize_samples_kernel,
+            dim=(rows, self.width, s),
+            inputs=common,
+            outputs=[out["face"], out["bary"], out["count"], out["other"]],
+            device=self.device,
+        )
+        wp.launch(
+            raster.rasterize_border_kernel,
+            dim=(rows, self.width),
+            inputs=common,
+            outputs=[out["face"], out["bary"], out["border"]],
+            device=self.device,
+        )
 
 
 def rasterize_texels(
@@ -379,7 +389,9 @@ class Dilation:
                 step //= 2
             steps.append(1)  # JFA+1: one more unit step repairs most of JFA's rare errors
             for k in steps:
-                wp.launch(raster.jump_flood_kernel, dim=(h, w), inputs=[a, k], outputs=[b], device=self.device)
+                wp.launch(
+                    raster.jump_flood_kernel, dim=(h, w), inputs=[a, k], outputs=[b], device=self.device
+                )
                 a, b = b, a
         self._seeds = a
 

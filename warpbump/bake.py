@@ -61,6 +61,7 @@ class BakeConfig:
         tangent_basis: tangent frame of the low mesh (MikkTSpace by default).
         auto_uv: unwrap a low mesh without UVs with xatlas instead of refusing.
         horizon_directions: azimuths of the horizon map (Sloan & Cohen use 8).
+        horizon_distance: how far the horizon search looks, in texels.
         device: Warp device ("cpu", "cuda:0"); None = Warp's default.
         chunk_rows: rows per chunk (default: chosen for memory and, on CPU, both cores).
         threads: CPU worker threads (default: the number of cores).
@@ -81,6 +82,7 @@ class BakeConfig:
     tangent_basis: TangentBasis = TangentBasis.MIKKTSPACE
     auto_uv: bool = False
     horizon_directions: int = 8
+    horizon_distance: int = 32
     device: str | None = None
     chunk_rows: int | None = None
     threads: int | None = None
@@ -114,8 +116,14 @@ class MapSet:
 ProgressCallback = Callable[[int, int], None]
 
 
-def bake(high: Mesh, low: Mesh, config: BakeConfig | None = None, *, cage: Mesh | None = None,
-         progress: ProgressCallback | None = None) -> MapSet:
+def bake(
+    high: Mesh,
+    low: Mesh,
+    config: BakeConfig | None = None,
+    *,
+    cage: Mesh | None = None,
+    progress: ProgressCallback | None = None,
+) -> MapSet:
     """Bake `high` onto the UV atlas of `low` (see the module docstring).
 
     Args:
@@ -153,16 +161,42 @@ def bake(high: Mesh, low: Mesh, config: BakeConfig | None = None, *, cage: Mesh 
         "rays": wp.zeros((height, width), dtype=wp.int32, device=dev),
         "border": wp.zeros((height, width), dtype=wp.int32, device=dev),
         "inside": wp.zeros((height, width), dtype=wp.int32, device=dev),
+        "texel_size": wp.zeros((height, width), dtype=float, device=dev),
     }
+    low_arrays["texel_size"] = wp.array(_face_texel_size(low, width, height), dtype=float, device=dev)
     rasterizer = UVRasterizer(low, width, height, config.samples, dev)
     kernel_args = [
-        low_arrays["positions"], low_arrays["ray_normals"], low_arrays["frame_normals"], low_arrays["tangents"],
-        low_arrays["cage"], int(cage is not None), high_bvh.id, high_normals_wp,
-        int(config.high_normals == "face"), float(front), float(rear), POLICIES[config.policy],
-        int(config.ignore_backfaces), int(config.closest_if_miss),
+        low_arrays["positions"],
+        low_arrays["ray_normals"],
+        low_arrays["frame_normals"],
+        low_arrays["tangents"],
+        low_arrays["cage"],
+        int(cage is not None),
+        high_bvh.id,
+        high_normals_wp,
+        int(config.high_normals == "face"),
+        float(front),
+        float(rear),
+        POLICIES[config.policy],
+        int(config.ignore_backfaces),
+        int(config.closest_if_miss),
+        low_arrays["texel_size"],
     ]
-    outputs = [out[k] for k in ("normal_os", "normal_ts", "height", "hits", "fallbacks", "valid", "rays", "border",
-                                "inside")]
+    outputs = [
+        out[k]
+        for k in (
+            "normal_os",
+            "normal_ts",
+            "height",
+            "hits",
+            "fallbacks",
+            "valid",
+            "rays",
+            "border",
+            "inside",
+            "texel_size",
+        )
+    ]
 
     chunk_rows, threads = _chunking(config, width, height, dev)
     chunks = [(r, min(chunk_rows, height - r)) for r in range(0, height, chunk_rows)]
@@ -174,9 +208,13 @@ def bake(high: Mesh, low: Mesh, config: BakeConfig | None = None, *, cage: Mesh 
         if arrays is None:
             arrays = local.arrays = rasterizer.allocate(chunk_rows)
         rasterizer.rasterize_rows(row0, rows, arrays)
-        wp.launch(bake_kernels.bake_texels_kernel, dim=(rows, width),
-                  inputs=[arrays["face"], arrays["bary"], arrays["count"], arrays["border"], row0, *kernel_args],
-                  outputs=outputs, device=dev)
+        wp.launch(
+            bake_kernels.bake_texels_kernel,
+            dim=(rows, width),
+            inputs=[arrays["face"], arrays["bary"], arrays["count"], arrays["border"], row0, *kernel_args],
+            outputs=outputs,
+            device=dev,
+        )
         if dev.is_cuda:
             wp.synchronize_device(dev)
         return rows
@@ -202,21 +240,31 @@ def bake(high: Mesh, low: Mesh, config: BakeConfig | None = None, *, cage: Mesh 
     result = _finish(out, config, maps, front, rear, width, height, dev)
     t_end = time.perf_counter()
     rays = int(out["rays"].numpy().sum(dtype=np.int64))
-    result.info.update({
-        "settings": _settings(config, front, rear, maps, cage is not None),
-        "low": {"name": low.name, "triangles": low.n_faces, "uv_charts": atlas_info.n_charts,
-                "uv_source": atlas_info.source},
-        "high": {"name": high.name, "triangles": high.n_faces,
-                 "normals": "file" if (config.high_normals == "auto" and high.has_normals) else
-                 ("face" if config.high_normals == "face" else "smooth")},
-        "device": str(dev.alias),
-        "device_name": dev.name,
-        "rays_cast": rays,
-        "seconds": {"total": t_end - t_start, "trace": t_trace - t_start, "finish": t_end - t_trace},
-        "mrays_per_second": rays / max(t_trace - t_start, 1e-9) / 1e6,
-        "chunks": len(chunks),
-        "threads": threads,
-    })
+    result.info.update(
+        {
+            "settings": _settings(config, front, rear, maps, cage is not None),
+            "low": {
+                "name": low.name,
+                "triangles": low.n_faces,
+                "uv_charts": atlas_info.n_charts,
+                "uv_source": atlas_info.source,
+            },
+            "high": {
+                "name": high.name,
+                "triangles": high.n_faces,
+                "normals": "file"
+                if (config.high_normals == "auto" and high.has_normals)
+                else ("face" if config.high_normals == "face" else "smooth"),
+            },
+            "device": str(dev.alias),
+            "device_name": dev.name,
+            "rays_cast": rays,
+            "seconds": {"total": t_end - t_start, "trace": t_trace - t_start, "finish": t_end - t_trace},
+            "mrays_per_second": rays / max(t_trace - t_start, 1e-9) / 1e6,
+            "chunks": len(chunks),
+            "threads": threads,
+        }
+    )
     return result
 
 
@@ -244,8 +292,8 @@ def _check_config(config: BakeConfig, cage: Mesh | None, low: Mesh) -> tuple[str
         raise InputError(f"high_normals must be one of {', '.join(HIGH_NORMAL_SOURCES)}")
     if config.padding is not None and config.padding < 0:
         raise InputError(f"padding must be ≥ 0 texels, got {config.padding}")
-    if config.horizon_directions < 1:
-        raise InputError("horizon_directions must be ≥ 1")
+    if config.horizon_directions < 1 or config.horizon_distance < 1:
+        raise InputError("horizon_directions and horizon_distance must be ≥ 1")
     if cage is not None and (cage.n_faces != low.n_faces or not np.array_equal(cage.faces, low.faces)):
         raise InputError(
             f"cage {cage.name!r} must have the low mesh's topology: {cage.n_faces} triangles / "
@@ -268,13 +316,17 @@ def _check_memory(width: int, height: int, samples: int, dev) -> None:
     if dev.is_cuda:
         free = dev.free_memory
         if need > free:
-            raise InputError(f"a {width}×{height} bake needs about {need / 2**30:.1f} GiB on {dev.alias}, "
-                             f"which has {free / 2**30:.1f} GiB free")
+            raise InputError(
+                f"a {width}×{height} bake needs about {need / 2**30:.1f} GiB on {dev.alias}, "
+                f"which has {free / 2**30:.1f} GiB free"
+            )
         need = 0
     available = _available_host_memory()
     if available is not None and need + host_need > available:
-        raise InputError(f"a {width}×{height} bake needs about {(need + host_need) / 2**30:.1f} GiB of memory, "
-                         f"this machine has {available / 2**30:.1f} GiB available")
+        raise InputError(
+            f"a {width}×{height} bake needs about {(need + host_need) / 2**30:.1f} GiB of memory, "
+            f"this machine has {available / 2**30:.1f} GiB available"
+        )
 
 
 def _available_host_memory() -> int | None:
@@ -313,8 +365,9 @@ def _low_arrays(low: Mesh, cage: Mesh | None, config: BakeConfig, dev) -> dict[s
     tangents = compute_tangents(low, config.tangent_basis)
 
     def corner(a: np.ndarray, dtype) -> wp.array:
-        return wp.array(np.ascontiguousarray(a.reshape(low.n_faces * 3, -1), dtype=np.float32), dtype=dtype,
-                        device=dev)
+        return wp.array(
+            np.ascontiguousarray(a.reshape(low.n_faces * 3, -1), dtype=np.float32), dtype=dtype, device=dev
+        )
 
     cage_pos = cage.corner_positions() if cage is not None else np.zeros((1, 3, 3))
     return {
@@ -326,6 +379,13 @@ def _low_arrays(low: Mesh, cage: Mesh | None, config: BakeConfig, dev) -> dict[s
         "tangents": corner(tangents, wp.vec4),
         "cage": wp.array(cage_pos.reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=dev),
     }
+
+
+def _face_texel_size(low: Mesh, width: int, height: int) -> np.ndarray:
+    """(F,) float32 world size of one texel on each face: sqrt(3-D area / texel area in UV)."""
+    texels = np.abs(low.uv_signed_areas()) * width * height
+    size = np.sqrt(np.divide(low.face_areas(), texels, out=np.zeros(low.n_faces), where=texels > 0))
+    return size.astype(np.float32)
 
 
 def _high_normals(high: Mesh, source: str) -> np.ndarray:
@@ -372,7 +432,7 @@ def _finish(out, config, maps, front, rear, width, height, dev) -> MapSet:
     }
     horizon = None
     if "horizon" in maps:
-        raise InputError("horizon maps are not available yet")
+        horizon = _horizon(height_map, out["texel_size"].numpy(), covered, config, dev)
     return MapSet(
         normal_tangent=normal_ts,
         normal_object=normal_os,
@@ -385,8 +445,31 @@ def _finish(out, config, maps, front, rear, width, height, dev) -> MapSet:
     )
 
 
+def _horizon(height_map: np.ndarray, texel_size: np.ndarray, covered: np.ndarray, config: BakeConfig, dev):
+    """Horizon angles of the (padded) baked height field, with each texel's own world size.
+    Texels far outside every chart borrow the nearest chart's texel size."""
+    from .horizon import horizon_map
+
+    size = Dilation(covered, None, device=dev).apply(texel_size) if covered.any() else texel_size
+    size = np.where(size > 0, size, size[size > 0].mean() if (size > 0).any() else 1.0)
+    return horizon_map(
+        height_map,
+        size,
+        directions=config.horizon_directions,
+        max_distance=config.horizon_distance,
+        border="clamp",
+        device=dev,
+    )
+
+
 def _settings(config: BakeConfig, front: float, rear: float, maps, has_cage: bool) -> dict:
     settings = asdict(config)
-    settings.update(front=front, rear=rear, maps=list(maps), cage=has_cage,
-                    green=GreenConvention(config.green).value, tangent_basis=TangentBasis(config.tangent_basis).value)
+    settings.update(
+        front=front,
+        rear=rear,
+        maps=list(maps),
+        cage=has_cage,
+        green=GreenConvention(config.green).value,
+        tangent_basis=TangentBasis(config.tangent_basis).value,
+    )
     return settings

@@ -41,8 +41,12 @@ def build_parser() -> argparse.ArgumentParser:
         "problems of its MikkTSpace tangent frame.",
     )
     info.add_argument("mesh", help="mesh file (.obj .ply .stl .glb .gltf)")
-    info.add_argument("--size", type=int, default=1024, help="texel resolution used to measure UV coverage "
-                      "and overlaps (default 1024)")
+    info.add_argument(
+        "--size",
+        type=int,
+        default=1024,
+        help="texel resolution used to measure UV coverage and overlaps (default 1024)",
+    )
     info.add_argument("--auto-uv", action="store_true", help="unwrap with xatlas when the mesh has no UVs")
     info.add_argument("--json", action="store_true", help="print the report as JSON")
     info.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
@@ -61,16 +65,31 @@ def build_parser() -> argparse.ArgumentParser:
     nfh.add_argument("height", nargs="?", help="height map (.png 8/16-bit or .exr)")
     nfh.add_argument("--demo", action="store_true", help="use the built-in procedural height field")
     nfh.add_argument("--out", "-o", required=True, help="output normal map (.png or .exr)")
-    nfh.add_argument("--strength", type=float, default=1.0,
-                     help="height scale: with --units texels, a height step of 1 equals `strength` texels "
-                     "(default 1)")
-    nfh.add_argument("--units", choices=("texels", "world"), default="texels",
-                     help="texels: height × strength is measured in texels (default); world: height is in "
-                     "world units and --texel-size gives the texel spacing")
-    nfh.add_argument("--texel-size", type=float, default=None,
-                     help="world units per texel for --units world (default 1/width)")
-    nfh.add_argument("--border", choices=[b.value for b in BorderMode], default="wrap",
-                     help="outside the image: wrap (tiling textures, default) or clamp")
+    nfh.add_argument(
+        "--strength",
+        type=float,
+        default=1.0,
+        help="height scale: with --units texels, a height step of 1 equals `strength` texels (default 1)",
+    )
+    nfh.add_argument(
+        "--units",
+        choices=("texels", "world"),
+        default="texels",
+        help="texels: height × strength is measured in texels (default); world: height is in "
+        "world units and --texel-size gives the texel spacing",
+    )
+    nfh.add_argument(
+        "--texel-size",
+        type=float,
+        default=None,
+        help="world units per texel for --units world (default 1/width)",
+    )
+    nfh.add_argument(
+        "--border",
+        choices=[b.value for b in BorderMode],
+        default="wrap",
+        help="outside the image: wrap (tiling textures, default) or clamp",
+    )
     _add_normal_map_output_options(nfh)
     nfh.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
 
@@ -83,34 +102,74 @@ def build_parser() -> argparse.ArgumentParser:
         "(MikkTSpace) and object-space normal maps, a height map (signed distance in mesh units, EXR, "
         "plus a normalised 16-bit PNG), coverage and miss masks, and bake.json with every setting "
         "and statistic.",
-        epilog="example:\n  warpbump bake --high sculpt.obj --low game.obj --out maps --size 2048 --samples 2",
+        epilog="example:\n"
+        "  warpbump bake --high sculpt.obj --low game.obj --out maps --size 2048 --samples 2",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     bk.add_argument("--high", required=True, help="high-poly mesh (source of detail)")
     bk.add_argument("--low", required=True, help="low-poly mesh with UVs (target)")
     bk.add_argument("--out", "-o", required=True, help="output directory")
     bk.add_argument("--size", type=int, default=2048, help="texture width in texels (default 2048)")
-    bk.add_argument("--height-px", type=int, default=None, dest="height_px",
-                    help="texture height in texels (default: same as --size)")
-    bk.add_argument("--samples", type=int, default=1, choices=(1, 2, 4, 8),
-                    help="N: N×N stratified sub-samples per texel (default 1)")
-    bk.add_argument("--front", type=float, default=None,
-                    help="search distance in front of the low surface, mesh units (default 2%% of the low "
-                    "mesh's bounding-box diagonal)")
-    bk.add_argument("--rear", type=float, default=None, help="search distance behind the low surface (same default)")
-    bk.add_argument("--cage", default=None, help="cage mesh with the low mesh's topology: rays go from the cage "
-                    "towards the low surface")
-    bk.add_argument("--policy", choices=("nearest", "outermost"), default="nearest",
-                    help="which hit wins: nearest to the low surface (default) or outermost from the front offset")
-    bk.add_argument("--ignore-backfaces", action="store_true", help="skip high faces facing away from the low normal")
-    bk.add_argument("--closest-if-miss", action="store_true",
-                    help="where all rays miss, use the closest high surface point (marked in fallback.png)")
-    bk.add_argument("--high-normals", choices=("auto", "smooth", "face"), default="auto",
-                    help="high-mesh normals: the file's if any, else smooth (auto, default); smooth; or face")
-    bk.add_argument("--maps", nargs="+", default=None, metavar="MAP",
-                    help="maps to bake: normal_tangent normal_object height coverage miss horizon "
-                    "(default: all but horizon)")
-    bk.add_argument("--padding", default="16", help="dilate maps N texels past chart borders, or 'full' (default 16)")
+    bk.add_argument(
+        "--height-px",
+        type=int,
+        default=None,
+        dest="height_px",
+        help="texture height in texels (default: same as --size)",
+    )
+    bk.add_argument(
+        "--samples",
+        type=int,
+        default=1,
+        choices=(1, 2, 4, 8),
+        help="N: N×N stratified sub-samples per texel (default 1)",
+    )
+    bk.add_argument(
+        "--front",
+        type=float,
+        default=None,
+        help="search distance in front of the low surface, mesh units (default 2%% of the low "
+        "mesh's bounding-box diagonal)",
+    )
+    bk.add_argument(
+        "--rear", type=float, default=None, help="search distance behind the low surface (same default)"
+    )
+    bk.add_argument(
+        "--cage",
+        default=None,
+        help="cage mesh with the low mesh's topology: rays go from the cage towards the low surface",
+    )
+    bk.add_argument(
+        "--policy",
+        choices=("nearest", "outermost"),
+        default="nearest",
+        help="which hit wins: nearest to the low surface (default) or outermost from the front offset",
+    )
+    bk.add_argument(
+        "--ignore-backfaces", action="store_true", help="skip high faces facing away from the low normal"
+    )
+    bk.add_argument(
+        "--closest-if-miss",
+        action="store_true",
+        help="where all rays miss, use the closest high surface point (marked in fallback.png)",
+    )
+    bk.add_argument(
+        "--high-normals",
+        choices=("auto", "smooth", "face"),
+        default="auto",
+        help="high-mesh normals: the file's if any, else smooth (auto, default); smooth; or face",
+    )
+    bk.add_argument(
+        "--maps",
+        nargs="+",
+        default=None,
+        metavar="MAP",
+        help="maps to bake: normal_tangent normal_object height coverage miss horizon "
+        "(default: all but horizon)",
+    )
+    bk.add_argument(
+        "--padding", default="16", help="dilate maps N texels past chart borders, or 'full' (default 16)"
+    )
     bk.add_argument("--auto-uv", action="store_true", help="unwrap a low mesh without UVs with xatlas")
     _add_normal_map_output_options(bk)
     bk.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
@@ -129,10 +188,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_normal_map_output_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--green", choices=[g.value for g in GreenConvention], default="gl",
-                        help="green channel: gl = OpenGL/Blender/glTF +Y (default), dx = DirectX/Unreal −Y")
-    parser.add_argument("--bit-depth", type=int, choices=(8, 16), default=16,
-                        help="PNG bit depth (default 16)")
+    parser.add_argument(
+        "--green",
+        choices=[g.value for g in GreenConvention],
+        default="gl",
+        help="green channel: gl = OpenGL/Blender/glTF +Y (default), dx = DirectX/Unreal −Y",
+    )
+    parser.add_argument(
+        "--bit-depth", type=int, choices=(8, 16), default=16, help="PNG bit depth (default 16)"
+    )
     parser.add_argument("--dither", action="store_true", help="dither when writing 8-bit PNG")
 
 
@@ -183,7 +247,7 @@ def mesh_report(path: str, *, size: int = 1024, auto_uv: bool = False, device: s
         "resolution": size,
         "faces_outside_unit_square": info.outside_unit_square,
         "zero_uv_area_faces": _ids(diag.zero_uv_area_faces),
-        "mirrored_faces": int(len(diag.mirrored_uv_faces)),
+        "mirrored_faces": len(diag.mirrored_uv_faces),
         "overlaps": {
             "texels": overlaps.texels,
             "fraction": overlaps.fraction,
@@ -224,10 +288,15 @@ def format_report(r: dict) -> str:
         lines += [
             f"  uv         {uv['charts']} chart(s) ({uv['source']}), UV area {uv['uv_area']:.4f}, "
             f"{100 * uv['texel_utilisation']:.1f}% of texels used at {uv['resolution']}²",
-            f"  uv faces   zero-area {_count_line(uv['zero_uv_area_faces'])}; mirrored {uv['mirrored_faces']}; "
+            f"  uv faces   zero-area {_count_line(uv['zero_uv_area_faces'])}; "
+            f"mirrored {uv['mirrored_faces']}; "
             f"outside [0,1]² {uv['faces_outside_unit_square']}",
             f"  overlaps   {ov['texels']} texels ({100 * ov['fraction']:.2f}% of covered)"
-            + (f", {len(ov['chart_pairs'])} chart pair(s): {', '.join(sorted(kinds))}" if ov["texels"] else ""),
+            + (
+                f", {len(ov['chart_pairs'])} chart pair(s): {', '.join(sorted(kinds))}"
+                if ov["texels"]
+                else ""
+            ),
         ]
         tf = r["tangent_frame"]
         lines.append("  tangents   " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in tf.items()))
@@ -265,12 +334,19 @@ def cmd_normals_from_height(args: argparse.Namespace) -> int:
         raise InputError("--texel-size only applies with --units world")
     start = time.perf_counter()
     normals = heightfield.normals_from_height(
-        height, strength=args.strength, units=args.units, texel_size=texel, border=args.border, device=args.device
+        height,
+        strength=args.strength,
+        units=args.units,
+        texel_size=texel,
+        border=args.border,
+        device=args.device,
     )
     _write_normal_map(args.out, normals, args)
     h, w = height.shape
-    print(f"{args.out}: {w}×{h} normal map from {source} ({args.green.upper()} green, "
-          f"{_depth_text(args)}) in {time.perf_counter() - start:.2f} s")
+    print(
+        f"{args.out}: {w}×{h} normal map from {source} ({args.green.upper()} green, "
+        f"{_depth_text(args)}) in {time.perf_counter() - start:.2f} s"
+    )
     return 0
 
 
@@ -306,8 +382,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
     images.write_image(out / "height.png", height, bit_depth=16)
     images.write_image(out / "normal.png", encode_normals(normals), bit_depth=16)
     images.write_image(out / "normal_8bit.png", encode_normals(normals), bit_depth=8, dither=True)
-    print(f"warpbump demo: {args.size}×{args.size} height field → tangent-space normal map "
-          f"in {time.perf_counter() - start:.2f} s")
+    print(
+        f"warpbump demo: {args.size}×{args.size} height field → tangent-space normal map "
+        f"in {time.perf_counter() - start:.2f} s"
+    )
     for name in ("height.png", "normal.png", "normal_8bit.png"):
         print(f"  {out / name}")
     return 0
@@ -318,12 +396,24 @@ def cmd_bake(args: argparse.Namespace) -> int:
     from .io.maps import save_maps
     from .io.meshes import load_mesh
 
-    padding = None if str(args.padding).lower() in ("full", "none", "inf") else _int_arg("--padding", args.padding)
+    padding = (
+        None if str(args.padding).lower() in ("full", "none", "inf") else _int_arg("--padding", args.padding)
+    )
     config = BakeConfig(
-        size=args.size, height=args.height_px, samples=args.samples, front=args.front, rear=args.rear,
-        policy=args.policy, ignore_backfaces=args.ignore_backfaces, closest_if_miss=args.closest_if_miss,
-        high_normals=args.high_normals, maps=tuple(args.maps) if args.maps else DEFAULT_MAPS, padding=padding,
-        green=GreenConvention(args.green), auto_uv=args.auto_uv, device=args.device,
+        size=args.size,
+        height=args.height_px,
+        samples=args.samples,
+        front=args.front,
+        rear=args.rear,
+        policy=args.policy,
+        ignore_backfaces=args.ignore_backfaces,
+        closest_if_miss=args.closest_if_miss,
+        high_normals=args.high_normals,
+        maps=tuple(args.maps) if args.maps else DEFAULT_MAPS,
+        padding=padding,
+        green=GreenConvention(args.green),
+        auto_uv=args.auto_uv,
+        device=args.device,
     )
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -336,9 +426,12 @@ def cmd_bake(args: argparse.Namespace) -> int:
     meter.close()
     save_maps(maps, out, green=args.green, bit_depth=args.bit_depth, dither=args.dither)
     i = maps.info
-    print(f"{out}: {i['width']}×{i['height']} × {i['samples_per_texel']} spp, coverage {i['coverage_percent']:.1f}%, "
-          f"miss {i['miss_percent']:.3f}%, {i['rays_cast'] / 1e6:.2f} Mrays in {i['seconds']['total']:.2f} s "
-          f"({i['mrays_per_second']:.2f} Mrays/s) on {i['device']} ({i['device_name']})")
+    print(
+        f"{out}: {i['width']}×{i['height']} × {i['samples_per_texel']} spp, "
+        f"coverage {i['coverage_percent']:.1f}%, "
+        f"miss {i['miss_percent']:.3f}%, {i['rays_cast'] / 1e6:.2f} Mrays in {i['seconds']['total']:.2f} s "
+        f"({i['mrays_per_second']:.2f} Mrays/s) on {i['device']} ({i['device_name']})"
+    )
     return 0
 
 
@@ -367,7 +460,9 @@ class ProgressMeter:
         frac = done / max(total, 1)
         eta = elapsed / frac - elapsed if frac > 0 else 0.0
         bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%  {elapsed:6.1f} s, ~{eta:5.1f} s left")
+        sys.stderr.write(
+            f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%  {elapsed:6.1f} s, ~{eta:5.1f} s left"
+        )
         sys.stderr.flush()
         self.shown = True
 
@@ -377,7 +472,12 @@ class ProgressMeter:
             sys.stderr.flush()
 
 
-COMMANDS = {"bake": cmd_bake, "info": cmd_info, "normals-from-height": cmd_normals_from_height, "demo": cmd_demo}
+COMMANDS = {
+    "bake": cmd_bake,
+    "info": cmd_info,
+    "normals-from-height": cmd_normals_from_height,
+    "demo": cmd_demo,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

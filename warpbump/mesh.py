@@ -59,7 +59,9 @@ class Mesh:
         if self.corner_uvs is not None:
             self.corner_uvs = np.ascontiguousarray(self.corner_uvs, dtype=np.float64)
             if self.corner_uvs.shape != (n, 3, 2):
-                raise InputError(f"{where}: corner_uvs must have shape ({n}, 3, 2), got {self.corner_uvs.shape}")
+                raise InputError(
+                    f"{where}: corner_uvs must have shape ({n}, 3, 2), got {self.corner_uvs.shape}"
+                )
             if not np.isfinite(self.corner_uvs).all():
                 raise InputError(f"{where}: some texture coordinates are NaN or infinite")
         if self.corner_normals is not None:
@@ -89,7 +91,7 @@ class Mesh:
 
     @property
     def n_polygons(self) -> int:
-        return int(len(np.unique(self.face_polygons)))
+        return len(np.unique(self.face_polygons))
 
     @property
     def has_uvs(self) -> bool:

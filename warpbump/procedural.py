@@ -48,8 +48,12 @@ def uv_sphere(radius: float = 1.0, rings: int = 16, segments: int = 32) -> Mesh:
     theta = np.arange(1, rings) * np.pi / rings  # colatitudes of the inner rings
     phi = np.arange(segments) * 2.0 * np.pi / segments
     ring = np.stack(
-        [np.outer(np.sin(theta), np.cos(phi)), np.outer(np.sin(theta), np.sin(phi)),
-         np.repeat(np.cos(theta)[:, None], segments, axis=1)], axis=-1
+        [
+            np.outer(np.sin(theta), np.cos(phi)),
+            np.outer(np.sin(theta), np.sin(phi)),
+            np.repeat(np.cos(theta)[:, None], segments, axis=1),
+        ],
+        axis=-1,
     ).reshape(-1, 3)
     pos = np.concatenate([[[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]], ring]) * radius
     north, south = 0, 1
@@ -61,24 +65,54 @@ def uv_sphere(radius: float = 1.0, rings: int = 16, segments: int = 32) -> Mesh:
     faces, uvs = [], []
     # caps: the pole corner's u sits in the middle of its segment
     faces.append(np.stack([np.full(segments, north), vid(1, j), vid(1, j + 1)], 1))
-    uvs.append(np.stack([np.stack([(j + 0.5) / segments, np.ones(segments)], 1),
-                         np.stack([j / segments, np.full(segments, 1 - 1 / rings)], 1),
-                         np.stack([(j + 1) / segments, np.full(segments, 1 - 1 / rings)], 1)], 1))
+    uvs.append(
+        np.stack(
+            [
+                np.stack([(j + 0.5) / segments, np.ones(segments)], 1),
+                np.stack([j / segments, np.full(segments, 1 - 1 / rings)], 1),
+                np.stack([(j + 1) / segments, np.full(segments, 1 - 1 / rings)], 1),
+            ],
+            1,
+        )
+    )
     for i in range(1, rings - 1):
         v0, v1 = 1 - i / rings, 1 - (i + 1) / rings
         a, b, c, d = vid(i, j), vid(i + 1, j), vid(i + 1, j + 1), vid(i, j + 1)
         ua, ub = j / segments, (j + 1) / segments
         faces.append(np.stack([a, b, c], 1))
-        uvs.append(np.stack([np.stack([ua, np.full(segments, v0)], 1), np.stack([ua, np.full(segments, v1)], 1),
-                             np.stack([ub, np.full(segments, v1)], 1)], 1))
+        uvs.append(
+            np.stack(
+                [
+                    np.stack([ua, np.full(segments, v0)], 1),
+                    np.stack([ua, np.full(segments, v1)], 1),
+                    np.stack([ub, np.full(segments, v1)], 1),
+                ],
+                1,
+            )
+        )
         faces.append(np.stack([a, c, d], 1))
-        uvs.append(np.stack([np.stack([ua, np.full(segments, v0)], 1), np.stack([ub, np.full(segments, v1)], 1),
-                             np.stack([ub, np.full(segments, v0)], 1)], 1))
+        uvs.append(
+            np.stack(
+                [
+                    np.stack([ua, np.full(segments, v0)], 1),
+                    np.stack([ub, np.full(segments, v1)], 1),
+                    np.stack([ub, np.full(segments, v0)], 1),
+                ],
+                1,
+            )
+        )
     v1 = 1 - (rings - 1) / rings  # bit-identical to the last band's lower v
     faces.append(np.stack([np.full(segments, south), vid(rings - 1, j + 1), vid(rings - 1, j)], 1))
-    uvs.append(np.stack([np.stack([(j + 0.5) / segments, np.zeros(segments)], 1),
-                         np.stack([(j + 1) / segments, np.full(segments, v1)], 1),
-                         np.stack([j / segments, np.full(segments, v1)], 1)], 1))
+    uvs.append(
+        np.stack(
+            [
+                np.stack([(j + 0.5) / segments, np.zeros(segments)], 1),
+                np.stack([(j + 1) / segments, np.full(segments, v1)], 1),
+                np.stack([j / segments, np.full(segments, v1)], 1),
+            ],
+            1,
+        )
+    )
     faces = np.concatenate(faces)
     normals = pos[faces] / radius
     return Mesh(pos, faces, np.concatenate(uvs), normals, name="uv_sphere")
@@ -116,7 +150,9 @@ def box(size: float = 1.0) -> Mesh:
     return Mesh(welded, inverse[np.array(faces)], np.array(uvs), np.array(normals, dtype=float), name="box")
 
 
-def bumpy_sphere(rings: int = 128, segments: int = 256, *, amplitude: float = 0.03, frequency: int = 5) -> Mesh:
+def bumpy_sphere(
+    rings: int = 128, segments: int = 256, *, amplitude: float = 0.03, frequency: int = 5
+) -> Mesh:
     """A unit sphere with smooth bumps: radius r(x̂) = 1 + amplitude·sin(f·x)·cos(f·y)·sin(f·z) on the
     unit direction x̂ = (x, y, z), tessellated as a `uv_sphere` (2·rings·segments − 2·segments
     triangles), with the analytic surface normal at every corner (see `bumpy_sphere_normal`).

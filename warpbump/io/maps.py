@@ -15,8 +15,14 @@ from .files import staged_directory
 from .images import write_image
 
 
-def save_maps(maps, out_dir: str | os.PathLike, *, green: GreenConvention | str = GreenConvention.GL,
-              bit_depth: int = 16, dither: bool = False) -> list[Path]:
+def save_maps(
+    maps,
+    out_dir: str | os.PathLike,
+    *,
+    green: GreenConvention | str = GreenConvention.GL,
+    bit_depth: int = 16,
+    dither: bool = False,
+) -> list[Path]:
     """Write the maps of `maps` (a `warpbump.bake.MapSet`) into `out_dir`.
 
     Files: ``normal_tangent.png`` and ``normal_object.png`` (PNG, `bit_depth`, linear, `green`
@@ -34,6 +40,7 @@ def save_maps(maps, out_dir: str | os.PathLike, *, green: GreenConvention | str 
     green = GreenConvention(green)
     names: list[str] = []
     with staged_directory(out_dir) as tmp:
+
         def put(name: str, data: np.ndarray, **kwargs) -> None:
             write_image(tmp / name, data, **kwargs)
             names.append(name)
@@ -65,11 +72,11 @@ def save_maps(maps, out_dir: str | os.PathLike, *, green: GreenConvention | str 
         if maps.horizon is not None:
             k = maps.horizon.shape[-1]
             for start in range(0, k, 4):
-                block = maps.horizon[..., start:start + 4]
+                block = maps.horizon[..., start : start + 4]
                 if block.shape[-1] == 2:
                     block = np.concatenate([block, np.zeros_like(block[..., :1])], axis=-1)
                 elif block.shape[-1] < 4 and block.shape[-1] != 1 and block.shape[-1] != 3:
-                    block = np.concatenate([block, np.zeros_like(block[..., :4 - block.shape[-1]])], axis=-1)
+                    block = np.concatenate([block, np.zeros_like(block[..., : 4 - block.shape[-1]])], axis=-1)
                 put(f"horizon_{start}_{start + block.shape[-1] - 1}.exr", block.astype(np.float32))
         info["files"] = [*names, "bake.json"]
         info["green"] = green.value

@@ -39,7 +39,9 @@ def load_mesh(path: str | os.PathLike, *, triangulation: str = "mikktspace") -> 
     """
     path = check_input_file(path, MESH_EXTENSIONS, what="mesh")
     if triangulation not in TRIANGULATIONS:
-        raise InputError(f"unknown triangulation {triangulation!r}; choose one of {', '.join(TRIANGULATIONS)}")
+        raise InputError(
+            f"unknown triangulation {triangulation!r}; choose one of {', '.join(TRIANGULATIONS)}"
+        )
     name = path.stem
     try:
         if path.suffix.lower() == ".obj":
@@ -63,8 +65,10 @@ def save_mesh(mesh: Mesh, path: str | os.PathLike) -> Path:
     path = Path(path)
     ext = path.suffix.lower()
     if ext not in MESH_EXTENSIONS:
-        raise InputError(f"cannot write {path}: unsupported mesh format {ext or '(none)'}; use one of "
-                         f"{', '.join(MESH_EXTENSIONS)}")
+        raise InputError(
+            f"cannot write {path}: unsupported mesh format {ext or '(none)'}; use one of "
+            f"{', '.join(MESH_EXTENSIONS)}"
+        )
     with atomic_output(path) as tmp:
         if ext == ".obj":
             tmp.write_text(_format_obj(mesh))
@@ -120,7 +124,8 @@ def _load_obj(path: Path, name: str, triangulation: str) -> Mesh:
 
 
 def _obj_corner(token: str, nv: int, nt: int, nn: int) -> tuple[int, int, int]:
-    """'v', 'v/vt', 'v//vn' or 'v/vt/vn' (1-based, negative = relative) → 0-based (v, vt, vn), -1 if absent."""
+    """'v', 'v/vt', 'v//vn' or 'v/vt/vn' (1-based; negative = relative to the end) → 0-based
+    (v, vt, vn), -1 where absent."""
     fields = token.split("/")
     out = []
     for k, count in enumerate((nv, nt, nn)):
@@ -287,7 +292,7 @@ def _to_trimesh(mesh: Mesh):
         keys.append(mesh.corner_uvs.reshape(-1, 2))
     if mesh.corner_normals is not None:
         keys.append(mesh.corner_normals.reshape(-1, 3))
-    table, first, inverse = np.unique(np.hstack(keys), axis=0, return_index=True, return_inverse=True)
+    _, first, inverse = np.unique(np.hstack(keys), axis=0, return_index=True, return_inverse=True)
     flat_vertex = mesh.faces.reshape(-1)[first]
     tm = trimesh.Trimesh(
         mesh.positions[flat_vertex],

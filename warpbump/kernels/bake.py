@@ -128,6 +128,7 @@ def bake_texels_kernel(
     policy: int,
     reject_back: int,
     closest_if_miss: int,
+    face_texel_size: wp.array(dtype=float),
     normal_os: wp.array2d(dtype=wp.vec3),
     normal_ts: wp.array2d(dtype=wp.vec3),
     height: wp.array2d(dtype=float),
@@ -137,6 +138,7 @@ def bake_texels_kernel(
     rays: wp.array2d(dtype=wp.int32),
     border_out: wp.array2d(dtype=wp.int32),
     inside_out: wp.array2d(dtype=wp.int32),
+    texel_size: wp.array2d(dtype=float),
 ):
     """One thread per texel of a row chunk (dim = (rows, W)); inputs indexed by chunk-local row,
     outputs by image row (row0 + local row).
@@ -145,11 +147,13 @@ def bake_texels_kernel(
     `ray_normals` (smoothed), the tangent frame uses `frame_normals` and `low_tangents`.
     Outputs per texel: the renormalised sums of the hit samples' high normals in object space and
     in the low tangent frame, the mean signed distance along the ray normal, counts of hit,
-    fallback and valid samples and of rays cast, and the texel-map coverage (border/inside)."""
+    fallback and valid samples and of rays cast, the texel-map coverage (border/inside), and the
+    world size of a texel (mesh units, `face_texel_size` of the first covered sample's face)."""
     y, x = wp.tid()
     gy = y + row0
     n_rays = int(0)
     any_inside = int(0)
+    size = float(0.0)
     sum_os = wp.vec3(0.0, 0.0, 0.0)
     sum_ts = wp.vec3(0.0, 0.0, 0.0)
     sum_h = float(0.0)
@@ -161,6 +165,8 @@ def bake_texels_kernel(
         f = face[y, x, s]
         if f < 0:
             continue
+        if n_valid == 0:
+            size = face_texel_size[f]
         n_valid += 1
         if inside_count[y, x, s] > 0:
             any_inside = 1
@@ -171,8 +177,14 @@ def bake_texels_kernel(
         c = 3 * f
         p = low_positions[c] * w0 + low_positions[c + 1] * w1 + low_positions[c + 2] * w2
         frame = interpolate_frame(
-            frame_normals[c], frame_normals[c + 1], frame_normals[c + 2],
-            low_tangents[c], low_tangents[c + 1], low_tangents[c + 2], w0, w1,
+            frame_normals[c],
+            frame_normals[c + 1],
+            frame_normals[c + 2],
+            low_tangents[c],
+            low_tangents[c + 1],
+            low_tangents[c + 2],
+            w0,
+            w1,
         )
         n = wp.normalize(ray_normals[c] * w0 + ray_normals[c + 1] * w1 + ray_normals[c + 2] * w2)
         sum_low += n
@@ -256,6 +268,7 @@ def bake_texels_kernel(
     rays[gy, x] = n_rays
     inside_out[gy, x] = any_inside
     border_out[gy, x] = border_in[y, x]
+    texel_size[gy, x] = size
 
 
 @wp.kernel

@@ -210,8 +210,12 @@ def rasterize_border_kernel(
     for s in range(nn):
         if face_out[y, x, s] >= 0:
             return
-    lo = wp.vec2d(wp.float64(x) / wp.float64(width), wp.float64(1.0) - wp.float64(gy + 1) / wp.float64(height))
-    hi = wp.vec2d(wp.float64(x + 1) / wp.float64(width), wp.float64(1.0) - wp.float64(gy) / wp.float64(height))
+    lo = wp.vec2d(
+        wp.float64(x) / wp.float64(width), wp.float64(1.0) - wp.float64(gy + 1) / wp.float64(height)
+    )
+    hi = wp.vec2d(
+        wp.float64(x + 1) / wp.float64(width), wp.float64(1.0) - wp.float64(gy) / wp.float64(height)
+    )
     centre = (lo + hi) * wp.float64(0.5)
     pad = wp.vec3(QUERY_PAD, QUERY_PAD, 1.0)
     lo_f = wp.vec3(wp.float32(lo[0]), wp.float32(lo[1]), 0.0) - pad
