@@ -269,8 +269,14 @@ def test_missing_output_directory(tmp_path, name):
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root can write anywhere")
 def test_unwritable_output_directory(tmp_path):
+    """A directory without write permission; as root (CI) permissions do not bind, so use /proc,
+    where nobody can create files."""
+    if hasattr(os, "geteuid") and os.geteuid() == 0:
+        with pytest.raises(InputError, match="cannot write"):
+            write_image("/proc/warpbump-test.png", np.zeros((2, 2)))
+        assert not os.path.exists("/proc/warpbump-test.png")
+        return
     locked = tmp_path / "locked"
     locked.mkdir()
     locked.chmod(0o500)

@@ -143,6 +143,15 @@ def bake(
     maps = _check_config(config, cage, low)
     dev = _warp.resolve_device(config.device)
     _check_memory(width, height, config.samples, dev)
+    # Compile (or load from the kernel cache) before the clock starts: throughput numbers should
+    # describe tracing, not the one-off JIT.
+    t_compile = time.perf_counter()
+    from .kernels import raster
+
+    for module in (raster, bake_kernels):
+        wp.load_module(module, device=dev)
+    t_compile = time.perf_counter() - t_compile
+    t_start = time.perf_counter()
 
     low_arrays = _low_arrays(low, cage, config, dev)
     high_points = wp.array(high.positions.astype(np.float32), dtype=wp.vec3, device=dev)
@@ -259,7 +268,12 @@ def bake(
             "device": str(dev.alias),
             "device_name": dev.name,
             "rays_cast": rays,
-            "seconds": {"total": t_end - t_start, "trace": t_trace - t_start, "finish": t_end - t_trace},
+            "seconds": {
+                "total": t_end - t_start,
+                "trace": t_trace - t_start,
+                "finish": t_end - t_trace,
+                "compile": t_compile,
+            },
             "mrays_per_second": rays / max(t_trace - t_start, 1e-9) / 1e6,
             "chunks": len(chunks),
             "threads": threads,

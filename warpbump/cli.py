@@ -170,6 +170,12 @@ def build_parser() -> argparse.ArgumentParser:
     bk.add_argument(
         "--padding", default="16", help="dilate maps N texels past chart borders, or 'full' (default 16)"
     )
+    bk.add_argument(
+        "--horizon-distance",
+        type=int,
+        default=32,
+        help="how far the horizon map looks, in texels (default 32)",
+    )
     bk.add_argument("--auto-uv", action="store_true", help="unwrap a low mesh without UVs with xatlas")
     _add_normal_map_output_options(bk)
     bk.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
@@ -414,6 +420,7 @@ def cmd_bake(args: argparse.Namespace) -> int:
         green=GreenConvention(args.green),
         auto_uv=args.auto_uv,
         device=args.device,
+        horizon_distance=args.horizon_distance,
     )
     out = Path(args.out)
     if out.exists() and not out.is_dir():

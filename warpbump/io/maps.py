@@ -73,11 +73,10 @@ def save_maps(
             k = maps.horizon.shape[-1]
             for start in range(0, k, 4):
                 block = maps.horizon[..., start : start + 4]
-                if block.shape[-1] == 2:
+                name = f"horizon_{start}_{start + block.shape[-1] - 1}.exr"
+                if block.shape[-1] == 2:  # EXR images here are grey, RGB or RGBA: pad with a zero channel
                     block = np.concatenate([block, np.zeros_like(block[..., :1])], axis=-1)
-                elif block.shape[-1] < 4 and block.shape[-1] != 1 and block.shape[-1] != 3:
-                    block = np.concatenate([block, np.zeros_like(block[..., : 4 - block.shape[-1]])], axis=-1)
-                put(f"horizon_{start}_{start + block.shape[-1] - 1}.exr", block.astype(np.float32))
+                put(name, block.astype(np.float32))
         info["files"] = [*names, "bake.json"]
         info["green"] = green.value
         (tmp / "bake.json").write_text(json.dumps(info, indent=2, default=_json_default) + "\n")
