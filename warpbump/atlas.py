@@ -258,6 +258,24 @@ class UVRasterizer:
             device=self.device,
         )
 
+    def locate(self, points: np.ndarray, tolerance: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+        """Faces and barycentrics of arbitrary UV points (N, 2), boundaries included (see
+        `kernels.raster.locate_points_kernel`). Returns (face (N,) int32, -1 where outside;
+        bary (N, 2) float32)."""
+        pts = wp.array(
+            np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2), dtype=wp.vec2d, device=self.device
+        )
+        face = wp.empty(len(pts), dtype=wp.int32, device=self.device)
+        bary = wp.empty(len(pts), dtype=wp.vec2f, device=self.device)
+        wp.launch(
+            raster.locate_points_kernel,
+            dim=len(pts),
+            inputs=[self._bvh.id, self._uvs, pts, tolerance],
+            outputs=[face, bary],
+            device=self.device,
+        )
+        return face.numpy(), bary.numpy().reshape(-1, 2)
+
 
 def rasterize_texels(
     mesh: Mesh, width: int, height: int | None = None, *, samples: int = 1, device: str | None = None

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -180,6 +181,69 @@ def build_parser() -> argparse.ArgumentParser:
     _add_normal_map_output_options(bk)
     bk.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
     bk.add_argument("--quiet", "-q", action="store_true", help="no progress display")
+
+    sh = sub.add_parser(
+        "shade",
+        help="render a mesh with its maps in any mapping mode (normal, bump, parallax, pom, relief, ...)",
+        description="Per-pixel ray-traced rendering of MESH with the maps of a bake directory "
+        "(height, normal_tangent, normal_object, horizon). Writes the image (sRGB PNG, or linear EXR) "
+        "and, with --aovs, depth / world normal / UV / shadow passes as EXR next to it.",
+        epilog="modes: " + ", ".join(m.value for m in _shading_modes()) + "\n"
+        "example:\n  warpbump shade low.obj --maps maps --mode pom --camera 0,-2,1.5 --light 0.5,-0.3,1 "
+        "--out pom.png",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sh.add_argument("mesh", help="the low mesh (with UVs) the maps belong to")
+    sh.add_argument("--maps", required=True, help="directory of maps, as written by 'warpbump bake'")
+    sh.add_argument(
+        "--mode",
+        default="normal",
+        choices=[m.value for m in _shading_modes()],
+        metavar="MODE",
+        help="mapping mode (default normal)",
+    )
+    sh.add_argument("--out", "-o", required=True, help="output image (.png sRGB or .exr linear)")
+    sh.add_argument(
+        "--camera",
+        default=None,
+        metavar="X,Y,Z",
+        help="eye position (default: in front of and above the mesh's bounding box)",
+    )
+    sh.add_argument(
+        "--target", default=None, metavar="X,Y,Z", help="look-at point (default: the mesh's centre)"
+    )
+    sh.add_argument("--up", default="0,0,1", metavar="X,Y,Z", help="up direction (default 0,0,1)")
+    sh.add_argument("--fov", type=float, default=40.0, help="vertical field of view, degrees (default 40)")
+    sh.add_argument(
+        "--ortho",
+        type=float,
+        default=None,
+        metavar="HEIGHT",
+        help="orthographic camera with this film height (mesh units)",
+    )
+    sh.add_argument("--size", default="640x480", metavar="WxH", help="image size (default 640x480)")
+    sh.add_argument("--samples", type=int, default=1, help="N: N×N samples per pixel (default 1)")
+    sh.add_argument(
+        "--light",
+        action="append",
+        default=None,
+        metavar="X,Y,Z",
+        help="directional light towards X,Y,Z; 'point:X,Y,Z' for a point light (repeatable)",
+    )
+    sh.add_argument("--albedo", default=None, help="albedo texture (PNG = sRGB, EXR = linear)")
+    sh.add_argument(
+        "--shadows",
+        choices=("auto", "none", "hard", "soft"),
+        default="auto",
+        help="height-field self-shadows (auto: hard for displacement_raycast)",
+    )
+    sh.add_argument(
+        "--toksvig", action="store_true", help="variance-aware specular from the normal map's mips"
+    )
+    sh.add_argument(
+        "--aovs", action="store_true", help="also write depth, normal, uv and shadow passes (EXR)"
+    )
+    sh.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
 
     demo = sub.add_parser(
         "demo",
@@ -442,6 +506,100 @@ def cmd_bake(args: argparse.Namespace) -> int:
     return 0
 
 
+def _shading_modes():
+    from .shade import ShadingMode
+
+    return list(ShadingMode)
+
+
+def _vec3_arg(name: str, text: str) -> tuple[float, float, float]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(map(math.isfinite, values)):
+        raise InputError(f"{name} needs three comma-separated numbers X,Y,Z, got {text!r}")
+    return values
+
+
+def cmd_shade(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .encoding import linear_to_srgb
+    from .io import images
+    from .io.files import check_output_dir
+    from .io.maps import load_maps
+    from .io.meshes import load_mesh
+    from .shade import Camera, Light, ShadeConfig, ShadingMode, shade
+
+    out = Path(args.out)
+    if out.suffix.lower() not in (".png", ".exr"):
+        raise InputError(f"unsupported image format {out.suffix or '(none)'} for {out}; use .png or .exr")
+    check_output_dir(out)
+    try:
+        width, height = (int(v) for v in args.size.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--size must look like 640x480, got {args.size!r}") from None
+    mesh = load_mesh(args.mesh)
+    maps = load_maps(args.maps, albedo=args.albedo)
+    lo, hi = mesh.bounds()
+    centre = (lo + hi) / 2
+    extent = float(np.linalg.norm(hi - lo))
+    target = _vec3_arg("--target", args.target) if args.target else tuple(centre)
+    eye = (
+        _vec3_arg("--camera", args.camera)
+        if args.camera
+        else tuple(centre + np.array([0, -1.2, 0.9]) * extent)
+    )
+    lights = []
+    for text in args.light or ["0.5,-0.3,1"]:
+        if text.startswith("point:"):
+            lights.append(Light(direction=None, position=_vec3_arg("--light", text[6:])))
+        else:
+            lights.append(Light(direction=_vec3_arg("--light", text)))
+    camera = Camera(
+        position=eye,
+        target=target,
+        up=_vec3_arg("--up", args.up),
+        fov=args.fov,
+        orthographic=args.ortho is not None,
+        ortho_height=args.ortho or 2.0,
+        width=width,
+        height=height,
+        samples=args.samples,
+    )
+    config = ShadeConfig(
+        mode=ShadingMode(args.mode), shadows=args.shadows, toksvig=args.toksvig, device=args.device
+    )
+    image = shade(mesh, maps, camera, lights, config)
+    files = {out: linear_to_srgb(image.color) if out.suffix.lower() == ".png" else image.color}
+    if args.aovs:
+        stem = out.with_suffix("")
+        depth = np.where(np.isfinite(image.depth), image.depth, 0.0).astype(np.float32)
+        files.update(
+            {
+                Path(f"{stem}_depth.exr"): depth,
+                Path(f"{stem}_normal.exr"): image.normal,
+                Path(f"{stem}_uv.exr"): np.dstack([image.uv, np.zeros_like(image.uv[..., :1])]),
+                Path(f"{stem}_shadow.exr"): image.shadow,
+            }
+        )
+    written = []
+    try:
+        for path, data in files.items():
+            images.write_image(path, data, **({"bit_depth": 8} if path.suffix.lower() == ".png" else {}))
+            written.append(path)
+    except BaseException:
+        for path in written:
+            path.unlink(missing_ok=True)
+        raise
+    print(
+        f"{out}: {width}×{height} {args.mode} render in {1000 * image.info['seconds']:.1f} ms "
+        f"on {image.info['device']} ({image.info['device_name']})"
+    )
+    return 0
+
+
 def _int_arg(name: str, text: str) -> int:
     try:
         return int(text)
@@ -481,6 +639,7 @@ class ProgressMeter:
 
 COMMANDS = {
     "bake": cmd_bake,
+    "shade": cmd_shade,
     "info": cmd_info,
     "normals-from-height": cmd_normals_from_height,
     "demo": cmd_demo,

@@ -88,3 +88,9 @@ def decode_normals(rgb: np.ndarray, green: GreenConvention | str = GreenConventi
     n = np.divide(n, length, out=np.zeros_like(n), where=length >= 1e-12)
     n[zero] = (0.0, 0.0, 1.0)
     return n.astype(np.float32)
+
+
+def linear_to_srgb(rgb: np.ndarray) -> np.ndarray:
+    """The sRGB transfer function (IEC 61966-2-1) for display images; maps are never encoded so."""
+    x = np.clip(np.asarray(rgb, dtype=np.float32), 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055).astype(np.float32)

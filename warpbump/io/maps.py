@@ -92,3 +92,76 @@ def _json_default(value):
     if hasattr(value, "value"):
         return value.value
     return str(value)
+
+
+def load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None = None):
+    """Read a bake's output directory back as `warpbump.shade.SurfaceMaps`.
+
+    Uses ``height.exr`` (mesh units; normalised with its own range) or ``height_normalized.png``
+    with the range in ``bake.json``; ``normal_tangent.png`` (green convention from ``bake.json``),
+    ``normal_object.png`` and ``horizon_*.exr`` when present; `albedo` an optional colour image
+    (PNG colours are taken as sRGB and linearised, EXR as linear).
+
+    Raises:
+        InputError: the directory or its height map is missing or unreadable.
+    """
+    from ..encoding import decode_normals
+    from ..shade import SurfaceMaps
+    from ..types import InputError
+    from .images import read_image
+
+    d = Path(maps_dir)
+    if not d.is_dir():
+        raise InputError(f"maps directory not found: {d}")
+    info = {}
+    if (d / "bake.json").exists():
+        try:
+            info = json.loads((d / "bake.json").read_text())
+        except (OSError, ValueError) as exc:
+            raise InputError(f"cannot read {d / 'bake.json'}: {exc}") from exc
+    green = info.get("green", "gl")
+    if (d / "height.exr").exists():
+        h = read_image(d / "height.exr")
+        h = h[..., 0] if h.ndim == 3 else h
+        lo, hi = float(h.min()), float(h.max())
+    elif (d / "height_normalized.png").exists() and "height_normalized" in info:
+        h01 = read_image(d / "height_normalized.png")
+        meta = info["height_normalized"]
+        lo, hi = float(meta["min"]), float(meta["max"])
+        h = lo + (hi - lo) * (h01[..., 0] if h01.ndim == 3 else h01)
+    else:
+        raise InputError(f"{d} has no height map (height.exr, or height_normalized.png with bake.json)")
+    scale = hi - lo
+    h01 = (h - lo) / scale if scale > 0 else np.zeros_like(h)
+    mid = -lo / scale if scale > 0 else 0.0
+
+    def normals(name: str, green_convention: str):
+        path = d / name
+        return decode_normals(read_image(path)[..., :3], green=green_convention) if path.exists() else None
+
+    horizon = None
+    blocks = sorted(d.glob("horizon_*.exr"), key=lambda p: int(p.stem.split("_")[1]))
+    if blocks:
+        parts = []
+        for p in blocks:
+            first, last = (int(v) for v in p.stem.split("_")[1:3])
+            img = read_image(p)
+            img = img[..., None] if img.ndim == 2 else img
+            parts.append(img[..., : last - first + 1])
+        horizon = np.concatenate(parts, axis=-1).astype(np.float32)
+    color = None
+    if albedo is not None:
+        color = read_image(albedo)
+        color = color[..., None].repeat(3, -1) if color.ndim == 2 else color[..., :3]
+        if str(albedo).lower().endswith(".png"):
+            color = np.where(color <= 0.04045, color / 12.92, ((color + 0.055) / 1.055) ** 2.4)
+    return SurfaceMaps(
+        height=h01.astype(np.float32),
+        scale=float(scale),
+        mid_level=float(mid),
+        normal_tangent=normals("normal_tangent.png", green),
+        normal_object=normals("normal_object.png", "gl"),
+        horizon=horizon,
+        albedo=None if color is None else color.astype(np.float32),
+        wrap=False,
+    )

@@ -312,3 +312,40 @@ def fill_from_seeds_kernel(
             if max_d2 < 0 or dx * dx + dy * dy <= max_d2:
                 v = values[seed, ch]
     out[t, ch] = v
+
+
+@wp.kernel
+def locate_points_kernel(
+    uv_mesh: wp.uint64,
+    uvs: wp.array(dtype=wp.vec2d),
+    points: wp.array(dtype=wp.vec2d),
+    tolerance: wp.float64,
+    face_out: wp.array(dtype=wp.int32),
+    bary_out: wp.array(dtype=wp.vec2f),
+):
+    """Point location in UV space (dim = number of points): the lowest-index face whose closed
+    UV triangle, grown by `tolerance` (UV units) at its edges, contains each point, with its
+    barycentrics clamped to the triangle. Unlike texel sampling this includes boundaries, so
+    grid points on a chart's outline (u = 0, say) are found."""
+    i = wp.tid()
+    p = points[i]
+    pf = wp.vec3(wp.float32(p[0]), wp.float32(p[1]), 0.0)
+    pad = wp.vec3(QUERY_PAD + wp.float32(tolerance), QUERY_PAD + wp.float32(tolerance), 1.0)
+    query = wp.mesh_query_aabb(uv_mesh, pf - pad, pf + pad)
+    best = int(-1)
+    best_bary = wp.vec2f(0.0, 0.0)
+    f = int(0)
+    while wp.mesh_query_aabb_next(query, f):
+        a = uvs[3 * f + 0]
+        b = uvs[3 * f + 1]
+        c = uvs[3 * f + 2]
+        area = edge_function(a, b, c)
+        if area == wp.float64(0.0):
+            continue
+        w = closest_point_barycentric(p, a, b, c)
+        q = a * w[0] + b * w[1] + c * w[2]
+        if wp.length(q - p) <= tolerance and (best < 0 or f < best):
+            best = f
+            best_bary = wp.vec2f(wp.float32(w[0]), wp.float32(w[1]))
+    face_out[i] = best
+    bary_out[i] = best_bary

@@ -1,0 +1,395 @@
+"""The per-pixel renderer (device code only): one thread per pixel, every mapping mode.
+
+A camera ray hits the low mesh (`wp.mesh_query_ray`); the hit gives the position, UV, per-pixel
+MikkTSpace frame and the surface derivatives ∂P/∂u, ∂P/∂v. The mode turns these into a shading
+normal, a (possibly offset) UV and a light visibility; Blinn-Phong with an albedo texture does
+the rest. `ground_truth_kernel` instead traces the truly displaced micro-mesh with real shadow
+rays. Spaces: world = the mesh's object space; tangent-space normals are MikkTSpace; height-field
+modes work in the (u, v, z) space of `kernels.heightmodes`.
+"""
+
+import warp as wp
+
+from .camera import CameraParams, camera_ray, plane_hit
+from .frames import interpolate_frame, tangent_to_world
+from .heightmodes import (
+    HeightField,
+    HeightHit,
+    horizon_visibility,
+    parallax_limited_uv,
+    parallax_uv,
+    pom_search,
+    raycast_search,
+    relief_search,
+    shadow_hard,
+    shadow_soft,
+    steep_parallax_search,
+    surface_z,
+    world_to_uvz,
+)
+from .sampling import MipTexture, lod_from_footprint, sample_bilinear, sample_trilinear, toksvig_exponent
+
+wp.set_module_options({"enable_backward": False})
+
+MODE_FLAT = wp.constant(0)
+MODE_SMOOTH = wp.constant(1)
+MODE_NORMAL = wp.constant(2)
+MODE_NORMAL_OBJECT = wp.constant(3)
+MODE_BUMP = wp.constant(4)
+MODE_HORIZON = wp.constant(5)
+MODE_PARALLAX = wp.constant(6)
+MODE_PARALLAX_LIMITED = wp.constant(7)
+MODE_STEEP = wp.constant(8)
+MODE_POM = wp.constant(9)
+MODE_RELIEF = wp.constant(10)
+MODE_RAYCAST = wp.constant(11)
+
+SHADOW_NONE = wp.constant(0)
+SHADOW_HARD = wp.constant(1)
+SHADOW_SOFT = wp.constant(2)
+
+
+@wp.struct
+class Light:
+    """kind 0: directional, `vector` points towards the light; kind 1: point light at `vector`."""
+
+    kind: int
+    vector: wp.vec3
+    color: wp.vec3
+
+
+@wp.struct
+class ShadeParams:
+    mode: int
+    samples: int  # n of the n×n sub-pixel grid
+    steps_min: int  # steep / POM layers at normal incidence
+    steps_max: int  # … at grazing incidence
+    relief_linear: int
+    relief_binary: int
+    raycast_max_steps: int
+    linear_heights: int  # displacement_raycast: 1 piecewise-linear, 0 piecewise-constant
+    shadows: int  # SHADOW_* for the height-field modes
+    shadow_steps: int
+    softness: float
+    horizon_soft: float  # radians; 0 = hard horizon shadows
+    toksvig: int  # variance-aware specular from the normal map's mip chain
+    mipmaps: int  # 0: always sample level 0 (no level of detail)
+    ambient: wp.vec3
+    specular: float
+    shininess: float
+    background: wp.vec3
+    use_albedo_map: int
+    albedo: wp.vec3
+
+
+@wp.struct
+class Surface:
+    """Low mesh data, per corner (3·face + k) or per face."""
+
+    mesh: wp.uint64
+    uvs: wp.array(dtype=wp.vec2)
+    normals: wp.array(dtype=wp.vec3)
+    tangents: wp.array(dtype=wp.vec4)
+    face_pu: wp.array(dtype=wp.vec3)  # ∂P/∂u per face, world units per UV unit
+    face_pv: wp.array(dtype=wp.vec3)
+
+
+@wp.func
+def blinn_phong(
+    n: wp.vec3,
+    to_eye: wp.vec3,
+    to_light: wp.vec3,
+    visibility: float,
+    light_color: wp.vec3,
+    albedo: wp.vec3,
+    specular: float,
+    shininess: float,
+) -> wp.vec3:
+    """Diffuse + Blinn-Phong specular from one light (ambient is added by the caller)."""
+    ndl = wp.dot(n, to_light)
+    if ndl <= 0.0 or visibility <= 0.0:
+        return wp.vec3(0.0, 0.0, 0.0)
+    h = wp.normalize(to_eye + to_light)
+    spec = specular * wp.pow(wp.max(wp.dot(n, h), 0.0), shininess)
+    return wp.cw_mul(light_color, albedo * ndl + wp.vec3(spec, spec, spec)) * visibility
+
+
+@wp.func
+def light_direction(light: Light, p: wp.vec3) -> wp.vec3:
+    if light.kind == 1:
+        return wp.normalize(light.vector - p)
+    return wp.normalize(light.vector)
+
+
+@wp.func
+def uvz_to_world(pu: wp.vec3, pv: wp.vec3, n: wp.vec3, d: wp.vec3) -> wp.vec3:
+    return pu * d[0] + pv * d[1] + n * d[2]
+
+
+@wp.kernel
+def shade_kernel(
+    cam: CameraParams,
+    surf: Surface,
+    params: ShadeParams,
+    hf: HeightField,
+    normal_map: MipTexture,
+    object_normal_map: MipTexture,
+    albedo_map: MipTexture,
+    horizon: wp.array3d(dtype=float),
+    lights: wp.array(dtype=Light),
+    color_out: wp.array2d(dtype=wp.vec3),
+    depth_out: wp.array2d(dtype=float),
+    normal_out: wp.array2d(dtype=wp.vec3),
+    uv_out: wp.array2d(dtype=wp.vec2),
+    shadow_out: wp.array2d(dtype=float),
+):
+    """One thread per pixel (dim = (H, W)): every sub-sample's colour and AOVs, averaged.
+    AOVs: depth = distance from the eye to the shaded point (inf on background), world-space
+    shading normal, UV after the mode's offset, light visibility of the first light."""
+    y, x = wp.tid()
+    n = params.samples
+    inv = 1.0 / float(n * n)
+    col_sum = wp.vec3(0.0, 0.0, 0.0)
+    nrm_sum = wp.vec3(0.0, 0.0, 0.0)
+    uv_sum = wp.vec2(0.0, 0.0)
+    depth_sum = float(0.0)
+    vis_sum = float(0.0)
+    hits = int(0)
+    for s in range(n * n):
+        px = float(x) + (float(s % n) + 0.5) / float(n)
+        py = float(y) + (float(s // n) + 0.5) / float(n)
+        ray = camera_ray(cam, px, py)
+        q = wp.mesh_query_ray(surf.mesh, ray.origin, ray.direction, 1.0e30)
+        if not q.result:
+            col_sum += params.background
+            continue
+        hits += 1
+        f = q.face
+        c = 3 * f
+        b0 = q.u
+        b1 = q.v
+        b2 = 1.0 - b0 - b1
+        p = ray.origin + ray.direction * q.t
+        uv0 = surf.uvs[c] * b0 + surf.uvs[c + 1] * b1 + surf.uvs[c + 2] * b2
+        frame = interpolate_frame(
+            surf.normals[c],
+            surf.normals[c + 1],
+            surf.normals[c + 2],
+            surf.tangents[c],
+            surf.tangents[c + 1],
+            surf.tangents[c + 2],
+            b0,
+            b1,
+        )
+        n_smooth = wp.normalize(wp.vec3(frame[2, 0], frame[2, 1], frame[2, 2]))
+        pu = surf.face_pu[f]
+        pv = surf.face_pv[f]
+        to_eye = -ray.direction
+        # ray differentials: the neighbouring pixels' rays against the tangent plane → UV footprint
+        rx = camera_ray(cam, px + 1.0, py)
+        ry = camera_ray(cam, px, py + 1.0)
+        dpx = plane_hit(rx.origin, rx.direction, p, q.normal) - p
+        dpy = plane_hit(ry.origin, ry.direction, p, q.normal) - p
+        dx_uvz = world_to_uvz(pu, pv, n_smooth, dpx)
+        dy_uvz = world_to_uvz(pu, pv, n_smooth, dpy)
+        lod = float(0.0)
+        if params.mipmaps != 0:
+            lod = lod_from_footprint(
+                wp.vec2(dx_uvz[0], dx_uvz[1]),
+                wp.vec2(dy_uvz[0], dy_uvz[1]),
+                normal_map.widths[0],
+                normal_map.heights[0],
+            )
+        uv = uv0
+        point = p
+        normal = n_smooth
+        use_normal_map = int(1)
+        shadow_kind = int(0)  # 0 none, 1 horizon map, 2 height-field march
+        hit_z = float(0.0)
+        mode = params.mode
+        if mode == MODE_FLAT:
+            normal = q.normal
+            use_normal_map = 0
+        elif mode == MODE_SMOOTH:
+            use_normal_map = 0
+        elif mode == MODE_NORMAL_OBJECT:
+            use_normal_map = 0
+            no = sample_trilinear(object_normal_map, uv, lod)
+            normal = wp.normalize(wp.vec3(no[0], no[1], no[2]))
+        elif mode == MODE_BUMP:
+            use_normal_map = 0
+            # central differences of the height field one texel either side, in world units
+            du = 1.0 / float(hf.height.shape[1])
+            dv = 1.0 / float(hf.height.shape[0])
+            dzu = (surface_z(hf, uv + wp.vec2(du, 0.0), 1) - surface_z(hf, uv - wp.vec2(du, 0.0), 1)) / (
+                2.0 * du
+            )
+            dzv = (surface_z(hf, uv + wp.vec2(0.0, dv), 1) - surface_z(hf, uv - wp.vec2(0.0, dv), 1)) / (
+                2.0 * dv
+            )
+            # surface Pb(u, v) + z(u, v)·N: its normal is ∝ (Pu + z_u N) × (Pv + z_v N)
+            bumped = wp.cross(pu + n_smooth * dzu, pv + n_smooth * dzv)
+            if wp.dot(bumped, n_smooth) < 0.0:
+                bumped = -bumped
+            normal = wp.normalize(bumped)
+        elif mode == MODE_HORIZON:
+            shadow_kind = 1
+        elif mode == MODE_PARALLAX or mode == MODE_PARALLAX_LIMITED:
+            view = world_to_uvz(pu, pv, n_smooth, to_eye)
+            if mode == MODE_PARALLAX:
+                uv = parallax_uv(hf, uv0, view)
+            else:
+                uv = parallax_limited_uv(hf, uv0, view)
+        elif mode >= MODE_STEEP:
+            dir_uvz = world_to_uvz(pu, pv, n_smooth, ray.direction)
+            hit = HeightHit()
+            if mode == MODE_STEEP:
+                hit = steep_parallax_search(hf, uv0, dir_uvz, params.steps_min, params.steps_max)
+            elif mode == MODE_POM:
+                hit = pom_search(hf, uv0, dir_uvz, params.steps_min, params.steps_max)
+            elif mode == MODE_RELIEF:
+                hit = relief_search(hf, uv0, dir_uvz, params.relief_linear, params.relief_binary)
+            else:
+                hit = raycast_search(hf, uv0, dir_uvz, params.linear_heights, params.raycast_max_steps)
+            uv = hit.uv
+            hit_z = hit.z
+            point = p + uvz_to_world(pu, pv, n_smooth, dir_uvz * hit.t)
+            if params.shadows != SHADOW_NONE:
+                shadow_kind = 2
+        if use_normal_map != 0:
+            nt = sample_trilinear(normal_map, uv, lod)
+            normal = tangent_to_world(frame, wp.vec3(nt[0], nt[1], nt[2]))
+        shininess = params.shininess
+        if params.toksvig != 0 and use_normal_map != 0:
+            nt_avg = sample_trilinear(normal_map, uv, lod)
+            shininess = toksvig_exponent(wp.vec3(nt_avg[0], nt_avg[1], nt_avg[2]), params.shininess)
+        albedo = params.albedo
+        if params.use_albedo_map != 0:
+            a4 = sample_trilinear(albedo_map, uv, lod)
+            albedo = wp.vec3(a4[0], a4[1], a4[2])
+        color = wp.cw_mul(albedo, params.ambient)
+        first_vis = float(1.0)
+        for k in range(lights.shape[0]):
+            light = lights[k]
+            to_light = light_direction(light, point)
+            vis = float(1.0)
+            if wp.dot(n_smooth, to_light) <= 0.0:
+                vis = 0.0  # the light is below the base surface
+            elif shadow_kind == 1:
+                lv = world_to_uvz(pu, pv, n_smooth, to_light)
+                vis = horizon_visibility(horizon, uv, lv, hf.wrap, params.horizon_soft)
+            elif shadow_kind == 2:
+                lv = world_to_uvz(pu, pv, n_smooth, to_light)
+                if params.shadows == SHADOW_HARD:
+                    vis = shadow_hard(hf, uv, hit_z, lv, params.shadow_steps, params.linear_heights)
+                else:
+                    vis = shadow_soft(
+                        hf, uv, hit_z, lv, params.shadow_steps, params.softness, params.linear_heights
+                    )
+            if k == 0:
+                first_vis = vis
+            color += blinn_phong(
+                normal, to_eye, to_light, vis, light.color, albedo, params.specular, shininess
+            )
+        col_sum += color
+        nrm_sum += normal
+        uv_sum += uv
+        depth_sum += wp.length(point - cam.eye)
+        vis_sum += first_vis
+    color_out[y, x] = col_sum * inv
+    if hits > 0:
+        depth_out[y, x] = depth_sum / float(hits)
+        normal_out[y, x] = wp.normalize(nrm_sum)
+        uv_out[y, x] = uv_sum / float(hits)
+        shadow_out[y, x] = vis_sum / float(hits)
+    else:
+        depth_out[y, x] = wp.inf
+        normal_out[y, x] = wp.vec3(0.0, 0.0, 0.0)
+        uv_out[y, x] = wp.vec2(0.0, 0.0)
+        shadow_out[y, x] = 0.0
+
+
+@wp.kernel
+def ground_truth_kernel(
+    cam: CameraParams,
+    micro: wp.uint64,
+    uvs: wp.array(dtype=wp.vec2),
+    normals: wp.array(dtype=wp.vec3),
+    params: ShadeParams,
+    albedo_map: MipTexture,
+    lights: wp.array(dtype=Light),
+    shadow_offset: float,
+    color_out: wp.array2d(dtype=wp.vec3),
+    depth_out: wp.array2d(dtype=float),
+    normal_out: wp.array2d(dtype=wp.vec3),
+    uv_out: wp.array2d(dtype=wp.vec2),
+    shadow_out: wp.array2d(dtype=float),
+):
+    """The reference: camera rays against the displaced micro-mesh, its smooth normals, and real
+    shadow rays (`mesh_query_ray_anyhit`) towards every light. Same outputs as `shade_kernel`."""
+    y, x = wp.tid()
+    n = params.samples
+    inv = 1.0 / float(n * n)
+    col_sum = wp.vec3(0.0, 0.0, 0.0)
+    nrm_sum = wp.vec3(0.0, 0.0, 0.0)
+    uv_sum = wp.vec2(0.0, 0.0)
+    depth_sum = float(0.0)
+    vis_sum = float(0.0)
+    hits = int(0)
+    for s in range(n * n):
+        px = float(x) + (float(s % n) + 0.5) / float(n)
+        py = float(y) + (float(s // n) + 0.5) / float(n)
+        ray = camera_ray(cam, px, py)
+        q = wp.mesh_query_ray(micro, ray.origin, ray.direction, 1.0e30)
+        if not q.result:
+            col_sum += params.background
+            continue
+        hits += 1
+        c = 3 * q.face
+        b0 = q.u
+        b1 = q.v
+        b2 = 1.0 - b0 - b1
+        p = ray.origin + ray.direction * q.t
+        uv = uvs[c] * b0 + uvs[c + 1] * b1 + uvs[c + 2] * b2
+        normal = wp.normalize(normals[c] * b0 + normals[c + 1] * b1 + normals[c + 2] * b2)
+        geo = q.normal
+        if wp.dot(geo, ray.direction) > 0.0:
+            geo = -geo
+        albedo = params.albedo
+        if params.use_albedo_map != 0:
+            a4 = sample_trilinear(albedo_map, uv, 0.0)
+            albedo = wp.vec3(a4[0], a4[1], a4[2])
+        color = wp.cw_mul(albedo, params.ambient)
+        first_vis = float(1.0)
+        for k in range(lights.shape[0]):
+            light = lights[k]
+            to_light = light_direction(light, p)
+            max_t = float(1.0e30)
+            if light.kind == 1:
+                max_t = wp.length(light.vector - p)
+            vis = float(1.0)
+            if wp.dot(geo, to_light) <= 0.0:
+                vis = 0.0
+            elif wp.mesh_query_ray_anyhit(micro, p + geo * shadow_offset, to_light, max_t):
+                vis = 0.0
+            if k == 0:
+                first_vis = vis
+            color += blinn_phong(
+                normal, -ray.direction, to_light, vis, light.color, albedo, params.specular, params.shininess
+            )
+        col_sum += color
+        nrm_sum += normal
+        uv_sum += uv
+        depth_sum += q.t
+        vis_sum += first_vis
+    color_out[y, x] = col_sum * inv
+    if hits > 0:
+        depth_out[y, x] = depth_sum / float(hits)
+        normal_out[y, x] = wp.normalize(nrm_sum)
+        uv_out[y, x] = uv_sum / float(hits)
+        shadow_out[y, x] = vis_sum / float(hits)
+    else:
+        depth_out[y, x] = wp.inf
+        normal_out[y, x] = wp.vec3(0.0, 0.0, 0.0)
+        uv_out[y, x] = wp.vec2(0.0, 0.0)
+        shadow_out[y, x] = 0.0

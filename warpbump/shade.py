@@ -1,0 +1,485 @@
+"""The per-pixel renderer: `shade(mesh, maps, camera, lights, config) -> Image`.
+
+One Warp thread per pixel traces the camera ray to the low mesh and applies the chosen mapping
+mode (`ShadingMode`); `ShadingMode.GROUND_TRUTH` traces the truly displaced micro-mesh instead,
+with real shadow rays, so every mode's error can be measured (`warpbump.report`).
+
+Conventions: world space = the mesh's object space; the camera is a look-at camera with Z up by
+default; image row 0 is the top; colours are linear. Heights follow CONVENTIONS.md:
+h ∈ [0, 1], displacement = scale·(h − mid_level) along the smoothed normal, in mesh units.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import warp as wp
+
+from . import _warp
+from .kernels import camera as camera_kernels
+from .kernels import heightmodes
+from .kernels import shade as shade_kernels
+from .mesh import Mesh
+from .tangents import compute_tangents
+from .textures import build_mip_texture
+from .types import InputError
+
+
+class ShadingMode(str, enum.Enum):
+    """Every mapping mode of the renderer (see README and the research notes for sources)."""
+
+    FLAT = "flat"
+    SMOOTH = "smooth"
+    NORMAL = "normal"
+    NORMAL_OBJECT = "normal_object"
+    BUMP = "bump"
+    HORIZON = "horizon"
+    PARALLAX = "parallax"
+    PARALLAX_LIMITED = "parallax_limited"
+    STEEP_PARALLAX = "steep_parallax"
+    POM = "pom"
+    RELIEF = "relief"
+    DISPLACEMENT_RAYCAST = "displacement_raycast"
+    GROUND_TRUTH = "ground_truth"
+
+
+_MODE_IDS = {
+    ShadingMode.FLAT: 0,
+    ShadingMode.SMOOTH: 1,
+    ShadingMode.NORMAL: 2,
+    ShadingMode.NORMAL_OBJECT: 3,
+    ShadingMode.BUMP: 4,
+    ShadingMode.HORIZON: 5,
+    ShadingMode.PARALLAX: 6,
+    ShadingMode.PARALLAX_LIMITED: 7,
+    ShadingMode.STEEP_PARALLAX: 8,
+    ShadingMode.POM: 9,
+    ShadingMode.RELIEF: 10,
+    ShadingMode.DISPLACEMENT_RAYCAST: 11,
+}
+HEIGHT_MODES = (
+    ShadingMode.PARALLAX,
+    ShadingMode.PARALLAX_LIMITED,
+    ShadingMode.STEEP_PARALLAX,
+    ShadingMode.POM,
+    ShadingMode.RELIEF,
+    ShadingMode.DISPLACEMENT_RAYCAST,
+)
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A look-at camera.
+
+    Attributes:
+        position, target: eye and look-at point, world units.
+        up: world up direction (Z up by default, as in Blender).
+        fov: vertical field of view in degrees (perspective).
+        orthographic: parallel projection; `ortho_height` is then the film height in world units.
+        width, height: image size in pixels; samples: n of the n×n sub-pixel grid.
+    """
+
+    position: tuple[float, float, float] = (0.0, -2.0, 2.0)
+    target: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    fov: float = 40.0
+    orthographic: bool = False
+    ortho_height: float = 2.0
+    width: int = 512
+    height: int = 512
+    samples: int = 1
+
+    def params(self) -> camera_kernels.CameraParams:
+        eye = np.asarray(self.position, dtype=np.float64)
+        forward = np.asarray(self.target, dtype=np.float64) - eye
+        if not np.all(np.isfinite(forward)) or np.linalg.norm(forward) == 0:
+            raise InputError("camera position and target must differ")
+        forward /= np.linalg.norm(forward)
+        right = np.cross(forward, np.asarray(self.up, dtype=np.float64))
+        if np.linalg.norm(right) < 1e-9:
+            raise InputError("camera up vector is parallel to the viewing direction")
+        right /= np.linalg.norm(right)
+        up = np.cross(right, forward)
+        if self.width < 1 or self.height < 1 or self.samples < 1:
+            raise InputError("camera width, height and samples must be ≥ 1")
+        if not self.orthographic and not 0 < self.fov < 180:
+            raise InputError(f"field of view must be in (0, 180) degrees, got {self.fov}")
+        p = camera_kernels.CameraParams()
+        p.eye, p.forward, p.right, p.up = (wp.vec3(*map(float, v)) for v in (eye, forward, right, up))
+        p.tan_half_fov = math.tan(math.radians(self.fov) / 2)
+        p.ortho_half_height = self.ortho_height / 2
+        p.orthographic = int(self.orthographic)
+        p.width, p.height = int(self.width), int(self.height)
+        return p
+
+
+@dataclass(frozen=True)
+class Light:
+    """A directional light (`direction` points towards the light) or a point light (`position`)."""
+
+    direction: tuple[float, float, float] | None = (0.5, -0.3, 1.0)
+    position: tuple[float, float, float] | None = None
+    color: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+    def struct(self) -> shade_kernels.Light:
+        s = shade_kernels.Light()
+        if self.position is not None:
+            s.kind, s.vector = 1, wp.vec3(*map(float, self.position))
+        else:
+            d = np.asarray(self.direction, dtype=np.float64)
+            if np.linalg.norm(d) == 0:
+                raise InputError("light direction must not be zero")
+            s.kind, s.vector = 0, wp.vec3(*map(float, d / np.linalg.norm(d)))
+        s.color = wp.vec3(*map(float, self.color))
+        return s
+
+
+@dataclass(eq=False)
+class SurfaceMaps:
+    """The textures a mode reads. Images are (H, W[, C]) float32, row 0 at the top.
+
+    Attributes:
+        height: h ∈ [0, 1]; displacement = scale·(h − mid_level) mesh units along the normal.
+        normal_tangent: unit tangent-space normals (MikkTSpace, OpenGL green), decoded.
+        normal_object: unit object-space normals, or None.
+        horizon: (H, W, K) horizon angles in radians of the displaced surface, or None.
+        albedo: (H, W, 3) linear colours, or None for the material's constant albedo.
+    """
+
+    height: np.ndarray
+    scale: float
+    mid_level: float = 0.0
+    normal_tangent: np.ndarray | None = None
+    normal_object: np.ndarray | None = None
+    horizon: np.ndarray | None = None
+    albedo: np.ndarray | None = None
+    wrap: bool = True
+
+    @staticmethod
+    def from_height(
+        height: np.ndarray,
+        scale: float,
+        texel_size: float,
+        *,
+        mid_level: float = 0.0,
+        albedo: np.ndarray | None = None,
+        wrap: bool = True,
+        horizon_directions: int = 8,
+        horizon_distance: int = 32,
+        device: str | None = None,
+    ) -> SurfaceMaps:
+        """Maps derived from one height field on a surface where a texel is `texel_size` mesh
+        units wide: the tangent-space normal map (central differences in world units) and the
+        horizon map of the displaced surface."""
+        from .heightfield import normals_from_height
+        from .horizon import horizon_map
+
+        h = np.asarray(height, dtype=np.float32)
+        world = h * np.float32(scale)
+        border = "wrap" if wrap else "clamp"
+        normals = normals_from_height(
+            world, units="world", texel_size=texel_size, border=border, device=device
+        )
+        horizon = horizon_map(
+            world,
+            texel_size,
+            directions=horizon_directions,
+            max_distance=horizon_distance,
+            border=border,
+            device=device,
+        )
+        return SurfaceMaps(h, float(scale), float(mid_level), normals, None, horizon, albedo, wrap)
+
+
+@dataclass(frozen=True)
+class ShadeConfig:
+    """Renderer settings; the parameter defaults follow the research notes (§7)."""
+
+    mode: ShadingMode = ShadingMode.NORMAL
+    steps_min: int = 8
+    steps_max: int = 32
+    relief_linear: int = 16
+    relief_binary: int = 6
+    raycast_max_steps: int = 512
+    interpolation: str = "linear"  # displacement_raycast: "linear" or "constant"
+    shadows: str = "auto"  # "none", "hard", "soft"; auto = hard for displacement_raycast only
+    shadow_steps: int = 32
+    softness: float = 4.0
+    horizon_soft: float = 0.0  # radians of penumbra for horizon shadows (0 = hard)
+    toksvig: bool = False
+    mipmaps: bool = True
+    ambient: tuple[float, float, float] = (0.08, 0.08, 0.08)
+    albedo: tuple[float, float, float] = (0.8, 0.8, 0.8)
+    specular: float = 0.25
+    shininess: float = 48.0
+    background: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    micro_subdivision: int = 1
+    device: str | None = None
+
+
+@dataclass(eq=False)
+class Image:
+    """A render: colour plus AOVs, (H, W[, C]) float32, row 0 at the top.
+
+    Attributes:
+        color: linear RGB. depth: distance from the eye to the shaded point (inf where nothing
+        was hit). normal: world-space shading normal. uv: UV after the mode's offset.
+        shadow: visibility of the first light in [0, 1] (1 = lit). info: mode, timings, device.
+    """
+
+    color: np.ndarray
+    depth: np.ndarray
+    normal: np.ndarray
+    uv: np.ndarray
+    shadow: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    @property
+    def hit(self) -> np.ndarray:
+        return np.isfinite(self.depth)
+
+
+class Renderer:
+    """A mesh and its maps on a Warp device, ready to render any mode many times.
+
+    Builds once: the low mesh's BVH, MikkTSpace frames and ∂P/∂u, ∂P/∂v; mip chains of the
+    normal, object-normal and albedo maps; the height field; and, on first use, the displaced
+    micro-mesh of the ground truth."""
+
+    def __init__(
+        self, mesh: Mesh, maps: SurfaceMaps, *, device: str | None = None, micro_subdivision: int = 1
+    ):
+        self.device = _warp.resolve_device(device)
+        self.mesh = mesh
+        self.maps = _check_maps(maps)
+        self.micro_subdivision = micro_subdivision
+        dev = self.device
+        uv = mesh.require_uvs()
+        tangents = compute_tangents(mesh)
+        self._points = wp.array(mesh.positions.astype(np.float32), dtype=wp.vec3, device=dev)
+        self._indices = wp.array(mesh.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev)
+        self._bvh = wp.Mesh(points=self._points, indices=self._indices)
+        pu, pv = surface_derivatives(mesh)
+        s = shade_kernels.Surface()
+        s.mesh = self._bvh.id
+        s.uvs = wp.array(uv.reshape(-1, 2).astype(np.float32), dtype=wp.vec2, device=dev)
+        s.normals = wp.array(
+            mesh.shading_normals().reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=dev
+        )
+        s.tangents = wp.array(tangents.reshape(-1, 4), dtype=wp.vec4, device=dev)
+        s.face_pu = wp.array(pu.astype(np.float32), dtype=wp.vec3, device=dev)
+        s.face_pv = wp.array(pv.astype(np.float32), dtype=wp.vec3, device=dev)
+        self._surface = s
+        h = self.maps.height
+        flat = np.zeros((*h.shape, 3), np.float32)
+        flat[..., 2] = 1.0
+        self._normal_tex = build_mip_texture(
+            self.maps.normal_tangent if self.maps.normal_tangent is not None else flat,
+            wrap=self.maps.wrap,
+            normal_map=True,
+            device=dev,
+        )
+        self._object_tex = build_mip_texture(
+            self.maps.normal_object if self.maps.normal_object is not None else flat,
+            wrap=self.maps.wrap,
+            normal_map=True,
+            device=dev,
+        )
+        albedo = self.maps.albedo if self.maps.albedo is not None else np.ones((1, 1, 3), np.float32)
+        self._albedo_tex = build_mip_texture(albedo, wrap=self.maps.wrap, device=dev)
+        self._height = wp.array(np.ascontiguousarray(h, dtype=np.float32), dtype=float, device=dev)
+        hf = heightmodes.HeightField()
+        hf.height = self._height
+        hf.scale = float(self.maps.scale)
+        hf.mid_level = float(self.maps.mid_level)
+        hf.wrap = int(self.maps.wrap)
+        self._hf = _fill_height_field(hf, h.shape)
+        horizon = self.maps.horizon if self.maps.horizon is not None else np.zeros((*h.shape, 1), np.float32)
+        self._horizon = wp.array(np.ascontiguousarray(horizon, dtype=np.float32), dtype=float, device=dev)
+        self._micro = None
+
+    # ------------------------------------------------------------------ rendering
+    def render(self, camera: Camera, lights: list[Light] | tuple[Light, ...], config: ShadeConfig) -> Image:
+        mode = ShadingMode(config.mode)
+        if mode == ShadingMode.HORIZON and self.maps.horizon is None:
+            raise InputError(
+                "horizon mode needs a horizon map (bake with --maps horizon, or SurfaceMaps.from_height)"
+            )
+        if mode == ShadingMode.NORMAL_OBJECT and self.maps.normal_object is None:
+            raise InputError("normal_object mode needs an object-space normal map")
+        if not lights:
+            raise InputError("at least one light is needed")
+        dev = self.device
+        cam = camera.params()
+        params = _params(config, camera.samples, mode, self.maps.albedo is not None)
+        light_arr = wp.array([light.struct() for light in lights], dtype=shade_kernels.Light, device=dev)
+        shape = (camera.height, camera.width)
+        out = [wp.empty(shape, dtype=t, device=dev) for t in (wp.vec3, float, wp.vec3, wp.vec2, float)]
+        if mode == ShadingMode.GROUND_TRUTH:
+            micro = self.micro_mesh()
+            kernel, inputs = (
+                shade_kernels.ground_truth_kernel,
+                [
+                    cam,
+                    micro["bvh"].id,
+                    micro["uvs"],
+                    micro["normals"],
+                    params,
+                    self._albedo_tex.struct,
+                    light_arr,
+                    micro["offset"],
+                ],
+            )
+        else:
+            kernel, inputs = (
+                shade_kernels.shade_kernel,
+                [
+                    cam,
+                    self._surface,
+                    params,
+                    self._hf,
+                    self._normal_tex.struct,
+                    self._object_tex.struct,
+                    self._albedo_tex.struct,
+                    self._horizon,
+                    light_arr,
+                ],
+            )
+        wp.load_module(shade_kernels, device=dev)  # compile outside the timing
+        start = time.perf_counter()
+        wp.launch(kernel, dim=shape, inputs=inputs, outputs=out, device=dev)
+        wp.synchronize_device(dev)
+        elapsed = time.perf_counter() - start
+        color, depth, normal, uv, shadow = (a.numpy() for a in out)
+        return Image(
+            color,
+            depth,
+            normal,
+            uv,
+            shadow,
+            info={
+                "mode": mode.value,
+                "seconds": elapsed,
+                "device": dev.alias,
+                "device_name": dev.name,
+                "width": camera.width,
+                "height": camera.height,
+                "samples": camera.samples,
+            },
+        )
+
+    def micro_mesh(self) -> dict:
+        """The ground truth's displaced micro-mesh on the device (built once)."""
+        if self._micro is None:
+            from .microsurface import displaced_micro_mesh
+
+            m = displaced_micro_mesh(
+                self.mesh,
+                self.maps.height,
+                self.maps.scale,
+                self.maps.mid_level,
+                subdivision=self.micro_subdivision,
+                wrap=self.maps.wrap,
+                device=self.device,
+            )
+            dev = self.device
+            points = wp.array(m.positions.astype(np.float32), dtype=wp.vec3, device=dev)
+            indices = wp.array(m.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev)
+            self._micro = {
+                "mesh": m,
+                "points": points,
+                "indices": indices,
+                "bvh": wp.Mesh(points=points, indices=indices),
+                "uvs": wp.array(m.corner_uvs.reshape(-1, 2).astype(np.float32), dtype=wp.vec2, device=dev),
+                "normals": wp.array(
+                    m.corner_normals.reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=dev
+                ),
+                # shadow rays start this far off the surface: float32 self-intersection guard
+                "offset": float(1e-5 * max(m.diagonal(), 1e-12)),
+            }
+        return self._micro
+
+
+def shade(mesh: Mesh, maps: SurfaceMaps, camera: Camera, lights, config: ShadeConfig | None = None) -> Image:
+    """Render `mesh` with `maps` in `config.mode` (one-shot form of `Renderer`)."""
+    config = config or ShadeConfig()
+    renderer = Renderer(mesh, maps, device=config.device, micro_subdivision=config.micro_subdivision)
+    return renderer.render(camera, list(lights), config)
+
+
+def surface_derivatives(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
+    """Per-face ∂P/∂u and ∂P/∂v (F, 3), world units per UV unit, from positions and UVs.
+    Faces with zero UV area get the MikkTSpace-like fallback of zero derivatives."""
+    p = mesh.corner_positions()
+    uv = mesh.require_uvs()
+    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    d1, d2 = uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]
+    det = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    safe = np.where(np.abs(det) > 1e-20, det, 1.0)
+    pu = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) / safe[:, None]
+    pv = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) / safe[:, None]
+    bad = np.abs(det) <= 1e-20
+    pu[bad] = 0.0
+    pv[bad] = 0.0
+    return pu, pv
+
+
+def _check_maps(maps: SurfaceMaps) -> SurfaceMaps:
+    h = np.asarray(maps.height)
+    if h.ndim != 2 or min(h.shape) < 2:
+        raise InputError(f"height map must be 2-D and at least 2×2, got shape {h.shape}")
+    if not np.isfinite(h).all():
+        raise InputError("height map contains NaN or infinite values")
+    if not (np.isfinite(maps.scale) and maps.scale >= 0):
+        raise InputError(f"height scale must be ≥ 0 mesh units, got {maps.scale}")
+    for name in ("normal_tangent", "normal_object", "albedo"):
+        img = getattr(maps, name)
+        if img is not None and (np.asarray(img).ndim != 3 or np.asarray(img).shape[2] != 3):
+            raise InputError(f"{name} map must have shape (H, W, 3), got {np.asarray(img).shape}")
+    return maps
+
+
+def _fill_height_field(hf, shape):
+    """Set whichever size fields the HeightField struct has (texel size in UV units)."""
+    rows, cols = shape
+    if hasattr(hf, "texel_size_uv"):
+        hf.texel_size_uv = wp.vec2(1.0 / cols, 1.0 / rows)
+    return hf
+
+
+def _params(
+    config: ShadeConfig, samples: int, mode: ShadingMode, has_albedo: bool
+) -> shade_kernels.ShadeParams:
+    if config.interpolation not in ("linear", "constant"):
+        raise InputError("interpolation must be 'linear' or 'constant'")
+    shadows = config.shadows
+    if shadows == "auto":
+        shadows = "hard" if mode == ShadingMode.DISPLACEMENT_RAYCAST else "none"
+    if shadows not in ("none", "hard", "soft"):
+        raise InputError("shadows must be one of none, hard, soft, auto")
+    if config.steps_min < 1 or config.steps_max < config.steps_min:
+        raise InputError("need 1 ≤ steps_min ≤ steps_max")
+    p = shade_kernels.ShadeParams()
+    p.mode = _MODE_IDS.get(mode, -1)
+    p.samples = int(samples)
+    p.steps_min, p.steps_max = int(config.steps_min), int(config.steps_max)
+    p.relief_linear, p.relief_binary = int(config.relief_linear), int(config.relief_binary)
+    p.raycast_max_steps = int(config.raycast_max_steps)
+    p.linear_heights = int(config.interpolation == "linear")
+    p.shadows = {"none": 0, "hard": 1, "soft": 2}[shadows]
+    p.shadow_steps = int(config.shadow_steps)
+    p.softness = float(config.softness)
+    p.horizon_soft = float(config.horizon_soft)
+    p.toksvig = int(config.toksvig)
+    p.mipmaps = int(config.mipmaps)
+    p.ambient = wp.vec3(*map(float, config.ambient))
+    p.specular = float(config.specular)
+    p.shininess = float(config.shininess)
+    p.background = wp.vec3(*map(float, config.background))
+    p.use_albedo_map = int(has_albedo)
+    p.albedo = wp.vec3(*map(float, config.albedo))
+    return p
