@@ -19,7 +19,8 @@ def oracle(height, texel_size, directions, max_distance, wrap):
         phi = 2 * np.pi * k / directions
         dx, dy = np.cos(phi), -np.sin(phi)
         best = np.zeros_like(h)
-        for j in range(1, max_distance + 1):
+        for jj in range(1, 2 * max_distance + 1):
+            j = 0.5 * jj
             fx, fy = xx + dx * j, yy + dy * j
             x0, y0 = np.floor(fx), np.floor(fy)
             tx, ty = fx - x0, fy - y0

@@ -217,7 +217,9 @@ class ShadeConfig:
     specular: float = 0.25
     shininess: float = 48.0
     background: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    micro_subdivision: int = 1
+    # ground truth: micro-mesh vertices per texel along u and v; 2 keeps the triangulated mesh
+    # within the error of the modes it judges (1 = one vertex per texel corner is visibly coarser)
+    micro_subdivision: int = 2
     device: str | None = None
 
 
@@ -251,7 +253,7 @@ class Renderer:
     micro-mesh of the ground truth."""
 
     def __init__(
-        self, mesh: Mesh, maps: SurfaceMaps, *, device: str | None = None, micro_subdivision: int = 1
+        self, mesh: Mesh, maps: SurfaceMaps, *, device: str | None = None, micro_subdivision: int = 2
     ):
         self.device = _warp.resolve_device(device)
         self.mesh = mesh

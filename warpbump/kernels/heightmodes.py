@@ -29,7 +29,8 @@ a·Pu + b·Pv + c·N = d (`world_to_uvz`).
 Results of the searches are `HeightHit` values: ``found``, the hit ``uv`` (the UV to shade
 with), its ``z`` (world units, on the ray), the ray parameter ``t`` (uv = uv0 + t·ray.xy,
 z = t·ray.z) and ``steps``, the number of height samples (texture fetches, or texel cells for
-the piecewise-constant ray cast) the search took.
+the piecewise-constant ray cast) the search took. Hit uvs are neither wrapped nor clamped:
+they may leave [0, 1] (a caller that wants silhouettes discards those, research §2.13).
 
 A ray that does not go into the surface (ray.z > −1e-8) is never found: ``found`` = 0,
 uv = uv0, z = t = 0, steps = 0.
@@ -285,15 +286,23 @@ def relief_search(hf: HeightField, uv0: wp.vec2, ray: wp.vec3, n_linear: int, n_
     return _hit_at(uv0, ray, hi, br.found, steps)
 
 
+# displacement_raycast samples the height field this many times per texel crossed: at two the
+# chord between samples stays within a quarter of the one-texel chord's error on curved heights.
+RAYCAST_STEPS_PER_TEXEL = wp.constant(2.0)
+
+
 @wp.func
 def raycast_step_count(hf: HeightField, ray: wp.vec3, max_steps: int) -> int:
-    """Steps of `raycast_search` (linear = 1): n = ceil(max(|Δu|·W, |Δv|·H)) + 1 over the shell,
-    so that each step advances at most one texel in u and in v; capped to [1, max_steps]."""
+    """Steps of `raycast_search` (linear = 1): n = ceil(k·max(|Δu|·W, |Δv|·H)) + 1 over the
+    shell with k = RAYCAST_STEPS_PER_TEXEL, so that each step advances at most 1/k texel in u and
+    in v; capped to [1, max_steps]."""
     zb = shell_bounds(hf)
     span = (zb[1] - zb[0]) / wp.max(-ray[2], MIN_NORMAL_COMPONENT)
     rows = hf.height.shape[0]
     cols = hf.height.shape[1]
-    texels = wp.max(wp.abs(ray[0]) * span * float(cols), wp.abs(ray[1]) * span * float(rows))
+    texels = RAYCAST_STEPS_PER_TEXEL * wp.max(
+        wp.abs(ray[0]) * span * float(cols), wp.abs(ray[1]) * span * float(rows)
+    )
     nf = wp.min(wp.ceil(texels) + 1.0, float(max_steps))
     return wp.max(int(nf), 1)
 

@@ -4,9 +4,10 @@ For each texel and each of K azimuths φ_k = 2πk/K (measured in tangent space f
 +v; +v is *up* the image, i.e. towards decreasing row index), the horizon angle is the largest
 elevation, above the tangent plane, at which the height field around the texel is seen:
 
-    horizon_k = max(0, max_{j=1..R} atan2(h(p + j·d_k) − h(p), j·s))
+    horizon_k = max(0, max_{j=1..2R} atan2(h(p + (j/2)·d_k) − h(p), (j/2)·s))
 
-with d_k the unit texel step in direction φ_k, s the world size of one texel (mesh units), h in
+with d_k the unit texel step in direction φ_k (sampled every half texel, so the crest of a
+bilinear bump between texel centres is not stepped over), s the world size of one texel (mesh units), h in
 mesh units, and heights between texel centres read bilinearly. A light at elevation θ_L in that
 direction is shadowed when θ_L < horizon.
 """
@@ -62,8 +63,8 @@ def horizon_kernel(
     h0 = height[y, x]
     s = texel_size[y, x]
     best = float(0.0)
-    for j in range(1, max_steps + 1):
-        fj = float(j)
+    for j in range(1, 2 * max_steps + 1):
+        fj = 0.5 * float(j)
         h = height_at(height, float(x) + dx * fj, float(y) + dy * fj, wrap)
         best = wp.max(best, wp.atan2(h - h0, fj * s))
     out[y, x, k] = best

@@ -27,7 +27,7 @@ from .heightmodes import (
     surface_z,
     world_to_uvz,
 )
-from .sampling import MipTexture, lod_from_footprint, sample_bilinear, sample_trilinear, toksvig_exponent
+from .sampling import MipTexture, lod_from_footprint, sample_trilinear, toksvig_exponent
 
 wp.set_module_options({"enable_backward": False})
 
@@ -252,7 +252,13 @@ def shade_kernel(
             else:
                 hit = raycast_search(hf, uv0, dir_uvz, params.linear_heights, params.raycast_max_steps)
             uv = hit.uv
-            hit_z = hit.z
+            # Shadow rays start on the height field itself: a search's hit lies on a chord of the
+            # sampled profile, which can sit just under a convex bilinear surface and would shadow
+            # itself.
+            linear = int(1)
+            if mode == MODE_RAYCAST:
+                linear = params.linear_heights
+            hit_z = wp.max(hit.z, surface_z(hf, uv, linear))
             point = p + uvz_to_world(pu, pv, n_smooth, dir_uvz * hit.t)
             if params.shadows != SHADOW_NONE:
                 shadow_kind = 2
