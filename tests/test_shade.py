@@ -8,6 +8,7 @@ the ray-traced displaced micro-mesh, horizon shadows, and golden images.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import os
 from pathlib import Path
 
@@ -133,7 +134,7 @@ def test_relief_converges_with_binary_steps(waves):
         )
         both = img.hit & truth.hit
         errors.append(np.abs(img.uv[both] - truth.uv[both]).max() * 128)
-    assert all(b < a for a, b in zip(errors, errors[1:], strict=False)), errors
+    assert all(b < a for a, b in itertools.pairwise(errors)), errors
     assert errors[-1] < errors[0] / 50
 
 
