@@ -21,11 +21,11 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-import warp as wp  # noqa: E402
+import warp as wp
 
-from warpbump import procedural  # noqa: E402
-from warpbump.heightfield import demo_height_field  # noqa: E402
-from warpbump.shade import Camera, Light, Renderer, ShadeConfig, ShadingMode, SurfaceMaps  # noqa: E402
+from warpbump import procedural
+from warpbump.heightfield import demo_height_field
+from warpbump.shade import Camera, Light, Renderer, ShadeConfig, ShadingMode, SurfaceMaps
 
 
 def main() -> None:
@@ -38,29 +38,59 @@ def main() -> None:
     args = ap.parse_args()
     width, height = (int(v) for v in args.size.split("x"))
     t0 = time.perf_counter()
-    maps = SurfaceMaps.from_height(demo_height_field(args.res), 0.08, 2.0 / args.res, mid_level=1.0,
-                                   horizon_directions=8, device=args.device)
+    maps = SurfaceMaps.from_height(
+        demo_height_field(args.res),
+        0.08,
+        2.0 / args.res,
+        mid_level=1.0,
+        horizon_directions=8,
+        device=args.device,
+    )
     renderer = Renderer(procedural.plane(2.0, 1), maps, device=args.device)
     setup = time.perf_counter() - t0
     e = np.radians(30)
-    cam = Camera(position=(0.0, -2.2 * np.cos(e), 2.2 * np.sin(e)), target=(0, 0.15, 0), fov=40, width=width,
-                 height=height)
+    cam = Camera(
+        position=(0.0, -2.2 * np.cos(e), 2.2 * np.sin(e)),
+        target=(0, 0.15, 0),
+        fov=40,
+        width=width,
+        height=height,
+    )
     lights = [Light(direction=(0.5, -0.6, 0.7))]
-    modes = [ShadingMode(m) for m in args.modes] if args.modes else [m for m in ShadingMode
-                                                                      if m != ShadingMode.NORMAL_OBJECT]
+    modes = (
+        [ShadingMode(m) for m in args.modes]
+        if args.modes
+        else [m for m in ShadingMode if m != ShadingMode.NORMAL_OBJECT]
+    )
     dev = renderer.device
-    common = {"date": datetime.date.today().isoformat(), "device": dev.alias, "device_name": dev.name,
-              "warp": wp.__version__, "width": width, "height": height, "height_map": args.res}
+    common = {
+        "date": datetime.date.today().isoformat(),
+        "device": dev.alias,
+        "device_name": dev.name,
+        "warp": wp.__version__,
+        "width": width,
+        "height": height,
+        "height_map": args.res,
+    }
     print(json.dumps({"what": "setup", "seconds": round(setup, 3), **common}), flush=True)
     for mode in modes:
         config = ShadeConfig(mode=mode)
         first = renderer.render(cam, lights, config)  # compile, build the micro-mesh, warm up
         times = [renderer.render(cam, lights, config).info["seconds"] for _ in range(args.repeat)]
         best = min(times)
-        print(json.dumps({
-            "what": "shade", "mode": mode.value, "ms_per_frame": round(1000 * best, 3),
-            "mpixels_per_s": round(width * height / best / 1e6, 2), "coverage": round(float(first.hit.mean()), 3),
-            **common}), flush=True)
+        print(
+            json.dumps(
+                {
+                    "what": "shade",
+                    "mode": mode.value,
+                    "ms_per_frame": round(1000 * best, 3),
+                    "mpixels_per_s": round(width * height / best / 1e6, 2),
+                    "coverage": round(float(first.hit.mean()), 3),
+                    **common,
+                }
+            ),
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

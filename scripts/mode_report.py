@@ -21,12 +21,12 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from warpbump import procedural  # noqa: E402
-from warpbump.encoding import linear_to_srgb  # noqa: E402
-from warpbump.heightfield import demo_height_field  # noqa: E402
-from warpbump.io.sheets import heat_map, write_sheet  # noqa: E402
-from warpbump.report import markdown_table, mode_errors  # noqa: E402
-from warpbump.shade import Camera, Light, Renderer, ShadeConfig, SurfaceMaps  # noqa: E402
+from warpbump import procedural
+from warpbump.encoding import linear_to_srgb
+from warpbump.heightfield import demo_height_field
+from warpbump.io.sheets import heat_map, write_sheet
+from warpbump.report import markdown_table, mode_errors
+from warpbump.shade import Camera, Light, Renderer, ShadeConfig, SurfaceMaps
 
 
 def scenes(res: int) -> dict[str, np.ndarray]:
@@ -47,17 +47,30 @@ def main() -> None:
     plane = procedural.plane(2.0, 1)
     lights = [Light(direction=(0.5, -0.6, 0.7))]
     config = ShadeConfig(relief_linear=32)
-    report, md = {}, ["# Shading modes against the ground truth", "",
-                      f"Plane 2×2 mesh units, height map {args.res}², scale 0.08, mid-level 1 (carved in), "
-                      f"{width}×{height} px, light (0.5, −0.6, 0.7), relief 32 + 6 steps, POM 8–32 layers.", ""]
+    report, md = (
+        {},
+        [
+            "# Shading modes against the ground truth",
+            "",
+            f"Plane 2×2 mesh units, height map {args.res}², scale 0.08, mid-level 1 (carved in), "
+            f"{width}×{height} px, light (0.5, −0.6, 0.7), relief 32 + 6 steps, POM 8–32 layers.",
+            "",
+        ],
+    )
     for name, h in scenes(args.res).items():
-        maps = SurfaceMaps.from_height(h, 0.08, 2.0 / args.res, mid_level=1.0, horizon_directions=16,
-                                       device=args.device)
+        maps = SurfaceMaps.from_height(
+            h, 0.08, 2.0 / args.res, mid_level=1.0, horizon_directions=16, device=args.device
+        )
         renderer = Renderer(plane, maps, device=args.device)
         for elevation in (45, 15):
             e = np.radians(elevation)
-            cam = Camera(position=(0.0, -3 * np.cos(e), 3 * np.sin(e)), target=(0, 0, 0), fov=30, width=width,
-                         height=height)
+            cam = Camera(
+                position=(0.0, -3 * np.cos(e), 3 * np.sin(e)),
+                target=(0, 0, 0),
+                fov=30,
+                width=width,
+                height=height,
+            )
             metrics, images = mode_errors(renderer, cam, lights, config)
             key = f"{name}_{elevation}"
             report[key] = metrics
@@ -65,8 +78,11 @@ def main() -> None:
             md.append(markdown_table(metrics, f"{name}, {elevation}° elevation ({dev['device_name']})"))
             gt = images["ground_truth"]
             tiles = [(m, linear_to_srgb(img.color)) for m, img in images.items()]
-            tiles += [(f"|error| {m}", heat_map(np.abs(img.color - gt.color).max(axis=-1), 0.25))
-                      for m, img in images.items() if m != "ground_truth"]
+            tiles += [
+                (f"|error| {m}", heat_map(np.abs(img.color - gt.color).max(axis=-1), 0.25))
+                for m, img in images.items()
+                if m != "ground_truth"
+            ]
             write_sheet(os.path.join(args.out, f"{key}.png"), tiles, columns=(len(images) + 1) // 2)
             print(md[-1], flush=True)
     with open(os.path.join(args.out, "report.md"), "w") as fh:

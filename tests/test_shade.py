@@ -266,3 +266,29 @@ def test_ground_truth_micro_mesh_resolution_converges(bricks):
         images.append(r.render(cam, LIGHTS, dataclasses.replace(ShadeConfig(), mode="ground_truth")))
     both = images[0].hit & images[1].hit
     assert np.abs(images[0].uv[both] - images[1].uv[both]).mean() * 128 < 0.05
+
+
+def test_toksvig_keeps_minified_specular_close_to_supersampled(device):
+    """A normal map of alternating ±35° tilts, seen from far away (many texels per pixel): the
+    mip chain averages the normals to 'flat', so plain mip-mapping shows a sharp highlight the
+    real surface does not have; Toksvig widens the lobe by the averaged normal's shortening and
+    lands much closer to a supersampled render of the full-resolution map."""
+    res = 256
+    tilt = np.radians(35)
+    x = np.arange(res)
+    sign = np.where((x[None, :] + x[:, None]) % 2 == 0, 1.0, -1.0)
+    n = np.stack([np.sin(tilt) * sign, np.zeros_like(sign), np.full_like(sign, np.cos(tilt))], -1).astype(
+        np.float32
+    )
+    maps = SurfaceMaps(np.zeros((res, res), np.float32), 0.0, normal_tangent=n)
+    r = Renderer(PLANE, maps, device=device)
+    cam = Camera(position=(0, -1.5, 6.0), target=(0, 0, 0), fov=12, width=24, height=24)
+    lights = [Light(direction=(0.0, 1.5, 6.0))]  # mirror direction: the highlight sits mid-plane
+    base = dict(mode="normal", specular=1.0, shininess=200.0, ambient=(0, 0, 0))
+    reference = r.render(dataclasses.replace(cam, samples=8), lights, ShadeConfig(mipmaps=False, **base))
+    plain = r.render(cam, lights, ShadeConfig(mipmaps=True, **base))
+    toksvig = r.render(cam, lights, ShadeConfig(mipmaps=True, toksvig=True, **base))
+    both = reference.hit & plain.hit
+    err_plain = np.abs(plain.color - reference.color)[both].mean()
+    err_toksvig = np.abs(toksvig.color - reference.color)[both].mean()
+    assert err_toksvig < 0.5 * err_plain, (err_plain, err_toksvig)

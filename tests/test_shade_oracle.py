@@ -15,7 +15,7 @@ Every texture is sampled bilinearly at level 0 (`ShadeConfig(mipmaps=False)`).
 Exactness. Colour and every AOV (depth, normal, uv, shadow) must agree within 1e-4 on every
 pixel, except where a discrete decision legitimately goes the other way in float32: a ray within
 1e-4 (barycentric) of a triangle edge, a height-field step whose two sides differ by less than
-1e-4·scale, a horizon comparison closer than 1e-5 rad, a light at |n·l| < 1e-5, a nearest-texel read
+1e-5·scale, a horizon comparison closer than 1e-5 rad, a light at |n·l| < 1e-5, a nearest-texel read
 within 1e-4 texel of a texel edge that would change a shadow. The oracle records, per sub-sample,
 its closest decision (margin / threshold < 1 marks a near-tie); a test then requires ≥ 99 % of
 the pixels to agree and every disagreeing pixel to be a near-tie, so a real bug cannot hide.
@@ -43,7 +43,15 @@ from warpbump import procedural
 from warpbump.heightfield import normals_from_height
 from warpbump.mesh import Mesh
 from warpbump.microsurface import bilinear, displaced_micro_mesh
-from warpbump.shade import Camera, Light, Renderer, ShadeConfig, ShadingMode, SurfaceMaps
+from warpbump.shade import (
+    Camera,
+    Light,
+    Renderer,
+    ShadeConfig,
+    ShadingMode,
+    SurfaceMaps,
+    surface_derivatives,
+)
 from warpbump.tangents import compute_tangents
 
 # The height-field oracles (tests/ is on sys.path under pytest's default import mode; make sure).
@@ -109,8 +117,9 @@ class Scene:
 
 @functools.cache
 def scene(name: str) -> Scene:
-    """ "plane": procedural.plane(2, 1) (two triangles), h raised and carved (mid_level 0.5), with an
-    object-space normal map; "bent": `bent_plane`, h carved in (mid_level 1). Albedo 16×20."""
+    """The two test scenes. `plane`: procedural.plane(2, 1) (two triangles), h raised and carved
+    (mid_level 0.5), with an object-space normal map; `bent`: `bent_plane`, h carved in
+    (mid_level 1). Both: a 24×24 tiling height field and a smooth 16×20 albedo map."""
     h = smooth_height(SIZE, SIZE, seed=3).astype(np.float32)
     rng = np.random.default_rng(7)
     albedo = (0.25 + 0.6 * bilinear(rng.random((4, 5, 3)), _texel_uvs(16, 20), True)).astype(np.float32)
@@ -222,7 +231,6 @@ class Data:
     object_map: np.ndarray | None
     albedo: np.ndarray | None
     horizon: np.ndarray
-    micro: dict | None = None
 
 
 @functools.cache
@@ -986,6 +994,20 @@ def compare(case: Case, device: str) -> dict:
         "hit_fraction": float(np.isfinite(img.depth).mean()),
         "shadow_mean": float(img.shadow[np.isfinite(img.depth)].mean()),
     }
+
+
+@pytest.mark.parametrize("scene_name", ["plane", "bent"])
+def test_oracle_inputs_match_renderer_inputs(scene_name):
+    """The oracle derives ∂P/∂u, ∂P/∂v and the micro-mesh itself; they must be what the renderer
+    uploads (`shade.surface_derivatives`, `Renderer.micro_mesh`)."""
+    s, d = scene(scene_name), data(scene_name)
+    pu, pv = surface_derivatives(s.mesh)
+    np.testing.assert_allclose(d.pu, pu, atol=1e-6)
+    np.testing.assert_allclose(d.pv, pv, atol=1e-6)
+    m = renderer(scene_name, "cpu").micro_mesh()
+    np.testing.assert_allclose(micro(scene_name)["tri_p"], m["mesh"].corner_positions(), atol=1e-6)
+    np.testing.assert_allclose(micro(scene_name)["tri_n"], m["mesh"].corner_normals, atol=1e-6)
+    assert micro(scene_name)["offset"] == pytest.approx(m["offset"], rel=1e-6)
 
 
 @pytest.mark.parametrize("name", [c.name for c in CASES])

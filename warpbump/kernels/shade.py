@@ -192,14 +192,14 @@ def shade_kernel(
         dpy = plane_hit(ry.origin, ry.direction, p, q.normal) - p
         dx_uvz = world_to_uvz(pu, pv, n_smooth, dpx)
         dy_uvz = world_to_uvz(pu, pv, n_smooth, dpy)
+        # each texture's level of detail is measured in its own level-0 texels
         lod = float(0.0)
+        albedo_lod = float(0.0)
         if params.mipmaps != 0:
-            lod = lod_from_footprint(
-                wp.vec2(dx_uvz[0], dx_uvz[1]),
-                wp.vec2(dy_uvz[0], dy_uvz[1]),
-                normal_map.widths[0],
-                normal_map.heights[0],
-            )
+            duv_dx = wp.vec2(dx_uvz[0], dx_uvz[1])
+            duv_dy = wp.vec2(dy_uvz[0], dy_uvz[1])
+            lod = lod_from_footprint(duv_dx, duv_dy, normal_map.widths[0], normal_map.heights[0])
+            albedo_lod = lod_from_footprint(duv_dx, duv_dy, albedo_map.widths[0], albedo_map.heights[0])
         uv = uv0
         point = p
         normal = n_smooth
@@ -266,12 +266,16 @@ def shade_kernel(
             nt = sample_trilinear(normal_map, uv, lod)
             normal = tangent_to_world(frame, wp.vec3(nt[0], nt[1], nt[2]))
         shininess = params.shininess
+        specular = params.specular
         if params.toksvig != 0 and use_normal_map != 0:
             nt_avg = sample_trilinear(normal_map, uv, lod)
             shininess = toksvig_exponent(wp.vec3(nt_avg[0], nt_avg[1], nt_avg[2]), params.shininess)
+            # a wider lobe must also be a dimmer one: keep the lobe's energy, with the usual
+            # (s + 8)/(8π) normalisation of Blinn-Phong, relative to the unfiltered exponent
+            specular = params.specular * (shininess + 8.0) / (params.shininess + 8.0)
         albedo = params.albedo
         if params.use_albedo_map != 0:
-            a4 = sample_trilinear(albedo_map, uv, lod)
+            a4 = sample_trilinear(albedo_map, uv, albedo_lod)
             albedo = wp.vec3(a4[0], a4[1], a4[2])
         color = wp.cw_mul(albedo, params.ambient)
         first_vis = float(1.0)
@@ -294,9 +298,7 @@ def shade_kernel(
                     )
             if k == 0:
                 first_vis = vis
-            color += blinn_phong(
-                normal, to_eye, to_light, vis, light.color, albedo, params.specular, shininess
-            )
+            color += blinn_phong(normal, to_eye, to_light, vis, light.color, albedo, specular, shininess)
         col_sum += color
         nrm_sum += normal
         uv_sum += uv
