@@ -292,3 +292,13 @@ def test_toksvig_keeps_minified_specular_close_to_supersampled(device):
     err_plain = np.abs(plain.color - reference.color)[both].mean()
     err_toksvig = np.abs(toksvig.color - reference.color)[both].mean()
     assert err_toksvig < 0.5 * err_plain, (err_plain, err_toksvig)
+
+
+def test_interpolation_setting_only_affects_raycast(bricks):
+    """`interpolation` is displacement_raycast's choice; POM's shadows keep the bilinear field."""
+    cam = camera_at(35, 64, 48)
+    a = bricks.render(cam, LIGHTS, ShadeConfig(mode="pom", shadows="hard", interpolation="linear"))
+    b = bricks.render(cam, LIGHTS, ShadeConfig(mode="pom", shadows="hard", interpolation="constant"))
+    np.testing.assert_array_equal(a.color, b.color)
+    c = bricks.render(cam, LIGHTS, ShadeConfig(mode="displacement_raycast", interpolation="constant"))
+    assert np.abs(c.color - a.color).max() > 0.05

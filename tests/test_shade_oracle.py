@@ -750,7 +750,8 @@ def o_albedo(d: Data, cfg: ShadeConfig, uv) -> np.ndarray:
 
 def o_shade(c: Ctx, lights, eye: np.ndarray) -> list[Sample]:
     """`shade_kernel` from 'uv = uv0' to the end of the sub-sample loop: the mode (`MODES`), the
-    normal map, the albedo, ambient + Σ Blinn-Phong over the lights, depth = |point − eye|. A list
+    normal map, the albedo, ambient + Σ Blinn-Phong over the lights, depth = |point − ray origin|
+    (`eye` is the ray's origin: the film point for orthographic cameras). A list
     of every possible outcome (one, except for the ambiguous shadow start of `o_search_hit_z`)."""
     d, cfg = c.d, c.cfg
     m = MODES[ShadingMode(cfg.mode)](c)
@@ -807,7 +808,7 @@ def o_shade_kernel(case: Case):
             pv=d.pv[f],
             ties=tie,
         )
-        samples.append(o_shade(c, case.lights, cam.eye))
+        samples.append(o_shade(c, case.lights, origin[r]))
         ties.append(tie)
     return samples, ties
 

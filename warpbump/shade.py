@@ -228,8 +228,8 @@ class Image:
     """A render: colour plus AOVs, (H, W[, C]) float32, row 0 at the top.
 
     Attributes:
-        color: linear RGB. depth: distance from the eye to the shaded point (inf where nothing
-        was hit). normal: world-space shading normal. uv: UV after the mode's offset.
+        color: linear RGB. depth: distance along the camera ray from its origin (the eye; the
+        film point for orthographic cameras) to the shaded point (inf where nothing was hit). normal: world-space shading normal. uv: UV after the mode's offset.
         shadow: visibility of the first light in [0, 1] (1 = lit). info: mode, timings, device.
     """
 

@@ -144,7 +144,8 @@ def shade_kernel(
     shadow_out: wp.array2d(dtype=float),
 ):
     """One thread per pixel (dim = (H, W)): every sub-sample's colour and AOVs, averaged.
-    AOVs: depth = distance from the eye to the shaded point (inf on background), world-space
+    AOVs: depth = distance along the camera ray from its origin (the eye; for orthographic
+    cameras the film point) to the shaded point (inf on background), world-space
     shading normal, UV after the mode's offset, light visibility of the first light."""
     y, x = wp.tid()
     n = params.samples
@@ -205,6 +206,7 @@ def shade_kernel(
         normal = n_smooth
         use_normal_map = int(1)
         shadow_kind = int(0)  # 0 none, 1 horizon map, 2 height-field march
+        linear = int(1)  # height reconstruction of the search and its shadows: bilinear …
         hit_z = float(0.0)
         mode = params.mode
         if mode == MODE_FLAT:
@@ -214,7 +216,15 @@ def shade_kernel(
             use_normal_map = 0
         elif mode == MODE_NORMAL_OBJECT:
             use_normal_map = 0
-            no = sample_trilinear(object_normal_map, uv, lod)
+            object_lod = float(0.0)
+            if params.mipmaps != 0:
+                object_lod = lod_from_footprint(
+                    wp.vec2(dx_uvz[0], dx_uvz[1]),
+                    wp.vec2(dy_uvz[0], dy_uvz[1]),
+                    object_normal_map.widths[0],
+                    object_normal_map.heights[0],
+                )
+            no = sample_trilinear(object_normal_map, uv, object_lod)
             normal = wp.normalize(wp.vec3(no[0], no[1], no[2]))
         elif mode == MODE_BUMP:
             use_normal_map = 0
@@ -255,10 +265,12 @@ def shade_kernel(
             # Shadow rays start on the height field itself: a search's hit lies on a chord of the
             # sampled profile, which can sit just under a convex bilinear surface and would shadow
             # itself.
-            linear = int(1)
             if mode == MODE_RAYCAST:
                 linear = params.linear_heights
-            hit_z = wp.max(hit.z, surface_z(hf, uv, linear))
+            if linear != 0:
+                hit_z = wp.max(hit.z, surface_z(hf, uv, linear))
+            else:
+                hit_z = hit.z  # exact on a column top or wall; the wall's uv sits on a texel edge
             point = p + uvz_to_world(pu, pv, n_smooth, dir_uvz * hit.t)
             if params.shadows != SHADOW_NONE:
                 shadow_kind = 2
@@ -291,18 +303,16 @@ def shade_kernel(
             elif shadow_kind == 2:
                 lv = world_to_uvz(pu, pv, n_smooth, to_light)
                 if params.shadows == SHADOW_HARD:
-                    vis = shadow_hard(hf, uv, hit_z, lv, params.shadow_steps, params.linear_heights)
+                    vis = shadow_hard(hf, uv, hit_z, lv, params.shadow_steps, linear)
                 else:
-                    vis = shadow_soft(
-                        hf, uv, hit_z, lv, params.shadow_steps, params.softness, params.linear_heights
-                    )
+                    vis = shadow_soft(hf, uv, hit_z, lv, params.shadow_steps, params.softness, linear)
             if k == 0:
                 first_vis = vis
             color += blinn_phong(normal, to_eye, to_light, vis, light.color, albedo, specular, shininess)
         col_sum += color
         nrm_sum += normal
         uv_sum += uv
-        depth_sum += wp.length(point - cam.eye)
+        depth_sum += wp.length(point - ray.origin)
         vis_sum += first_vis
     color_out[y, x] = col_sum * inv
     if hits > 0:
