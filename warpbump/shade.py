@@ -229,7 +229,8 @@ class Image:
 
     Attributes:
         color: linear RGB. depth: distance along the camera ray from its origin (the eye; the
-        film point for orthographic cameras) to the shaded point (inf where nothing was hit). normal: world-space shading normal. uv: UV after the mode's offset.
+        film point for orthographic cameras) to the shaded point (inf where nothing was hit).
+        normal: world-space shading normal. uv: UV after the mode's offset.
         shadow: visibility of the first light in [0, 1] (1 = lit). info: mode, timings, device.
     """
 
