@@ -245,6 +245,31 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sh.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
 
+    ck = sub.add_parser(
+        "check",
+        help="find self-intersections of a mesh, or of a mesh displaced by a height map",
+        description="Without --height the mesh is checked as given (displaced geometry from any tool). "
+        "With --height the mesh is tessellated (--subdivide L levels, or --edge-length E), displaced "
+        "along its smoothed normals by scale·(h − mid_level), and checked; folds are also predicted "
+        "from curvature before the check. Exit code 0: clean, 1: intersections found, 2: bad input.",
+        epilog="example:\n  warpbump check rock.obj --height rock_h.png --scale 0.05 --subdivide 3 "
+        "--report r.json --screenshot r.png",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ck.add_argument("mesh", help="mesh file (.obj .ply .stl .glb .gltf)")
+    ck.add_argument("--height", default=None, help="height map to displace by (.png or .exr)")
+    ck.add_argument("--scale", type=float, default=None, help="displacement scale in mesh units (with --height)")
+    ck.add_argument("--mid-level", type=float, default=0.0, help="height that does not move (default 0)")
+    group = ck.add_mutually_exclusive_group()
+    group.add_argument("--subdivide", type=int, default=None, metavar="L", help="uniform 1→4 subdivision levels")
+    group.add_argument("--edge-length", type=float, default=None, metavar="E",
+                       help="adaptive subdivision to edges ≤ E mesh units")
+    ck.add_argument("--report", default=None, help="write a JSON report (face ids and pairs)")
+    ck.add_argument("--screenshot", default=None, help="write a PNG of the diagnostics (offscreen)")
+    ck.add_argument("--save-mesh", default=None, help="write the displaced mesh (.obj .ply .glb)")
+    ck.add_argument("--show", action="store_true", help="open an interactive pyvista window")
+    ck.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
+
     demo = sub.add_parser(
         "demo",
         help="run the built-in demo (no input files needed) and say where the pictures are",
@@ -506,6 +531,70 @@ def cmd_bake(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_check(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .intersect import check_self_intersections, predict_folds
+    from .io.files import atomic_output, check_output_dir
+    from .io.meshes import load_mesh, save_mesh
+
+    for path in (args.report, args.screenshot, args.save_mesh):
+        if path:
+            check_output_dir(path)
+    if args.height is None and (args.scale is not None or args.subdivide or args.edge_length):
+        raise InputError("--scale, --subdivide and --edge-length need --height")
+    if args.height is not None and (args.scale is None or not math.isfinite(args.scale)):
+        raise InputError("--height needs --scale (mesh units)")
+    start = time.perf_counter()
+    mesh = load_mesh(args.mesh)
+    reference = None
+    prediction = None
+    if args.height is not None:
+        from .displace import displace
+        from .io import images
+        from .tessellate import tessellate
+
+        height = images.read_image(args.height)
+        if height.ndim == 3:
+            height = height[..., 0]
+        if args.subdivide or args.edge_length:
+            mesh = tessellate(mesh, levels=args.subdivide, edge_length=args.edge_length)
+        result = displace(mesh, height, scale=args.scale, mid_level=args.mid_level)
+        reference = result.base
+        prediction = predict_folds(result.base, result.displacement)
+        mesh = result.mesh
+    report = check_self_intersections(mesh, reference=reference, device=args.device)
+    elapsed = time.perf_counter() - start
+    data = report.to_json()
+    data.update({"file": str(args.mesh), "faces": mesh.n_faces, "seconds_total": elapsed})
+    predicted = None
+    if prediction is not None:
+        predicted = prediction.folds_at(1.0)
+        detected = report.face_flags != 0
+        data["prediction"] = {
+            "predicted_fold_faces": int(np.count_nonzero(predicted)),
+            "largest_safe_scale_factor": prediction.largest_safe_scale,
+            "largest_safe_scale": prediction.largest_safe_scale * args.scale,
+            "predicted_and_detected": int(np.count_nonzero(predicted & detected)),
+            "detected_not_predicted": int(np.count_nonzero(detected & ~predicted)),
+            "predicted_not_detected": int(np.count_nonzero(predicted & ~detected)),
+        }
+    if args.report:
+        with atomic_output(args.report) as tmp:
+            tmp.write_text(json.dumps(data, indent=2) + "\n")
+    if args.save_mesh:
+        save_mesh(mesh, args.save_mesh)
+    if args.screenshot or args.show:
+        from .viz.intersections import show_diagnostics
+
+        show_diagnostics(mesh, report.face_flags, pairs=report.pairs, predicted=predicted,
+                         screenshot=args.screenshot, show=args.show, title=Path(args.mesh).name)
+    folds = "" if prediction is None else f", {int(np.count_nonzero(predicted))} predicted-fold faces"
+    print(f"{args.mesh}: {mesh.n_faces} faces, {report.n_intersecting_faces} intersecting faces in "
+          f"{len(report.pairs)} pairs{folds}, {elapsed:.2f} s on {report.device}")
+    return 1 if len(report.pairs) else 0
+
+
 def _shading_modes():
     from .shade import ShadingMode
 
@@ -640,6 +729,7 @@ class ProgressMeter:
 COMMANDS = {
     "bake": cmd_bake,
     "shade": cmd_shade,
+    "check": cmd_check,
     "info": cmd_info,
     "normals-from-height": cmd_normals_from_height,
     "demo": cmd_demo,

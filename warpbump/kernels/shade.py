@@ -10,7 +10,7 @@ modes work in the (u, v, z) space of `kernels.heightmodes`.
 
 import warp as wp
 
-from .camera import CameraParams, camera_ray, plane_hit
+from .camera import CameraParams, Ray, camera_ray, plane_hit
 from .frames import interpolate_frame, tangent_to_world
 from .heightmodes import (
     HeightField,
@@ -126,6 +126,67 @@ def uvz_to_world(pu: wp.vec3, pv: wp.vec3, n: wp.vec3, d: wp.vec3) -> wp.vec3:
     return pu * d[0] + pv * d[1] + n * d[2]
 
 
+@wp.struct
+class PixelSum:
+    """Running sums over a pixel's sub-samples (colour over all of them, AOVs over hits)."""
+
+    color: wp.vec3
+    normal: wp.vec3
+    uv: wp.vec2
+    depth: float
+    visibility: float
+    hits: int
+
+
+@wp.func
+def subpixel_ray(cam: CameraParams, x: int, y: int, s: int, n: int) -> Ray:
+    """Camera ray of sub-sample s of the n×n grid in pixel (x, y)."""
+    px = float(x) + (float(s % n) + 0.5) / float(n)
+    py = float(y) + (float(s // n) + 0.5) / float(n)
+    return camera_ray(cam, px, py)
+
+
+@wp.func
+def add_sample(
+    acc: PixelSum, color: wp.vec3, normal: wp.vec3, uv: wp.vec2, depth: float, visibility: float
+) -> PixelSum:
+    acc.color += color
+    acc.normal += normal
+    acc.uv += uv
+    acc.depth += depth
+    acc.visibility += visibility
+    acc.hits += 1
+    return acc
+
+
+@wp.func
+def store_pixel(
+    acc: PixelSum,
+    samples: int,
+    y: int,
+    x: int,
+    color_out: wp.array2d(dtype=wp.vec3),
+    depth_out: wp.array2d(dtype=float),
+    normal_out: wp.array2d(dtype=wp.vec3),
+    uv_out: wp.array2d(dtype=wp.vec2),
+    shadow_out: wp.array2d(dtype=float),
+):
+    """Average the sums into the outputs: colour over every sub-sample (misses count as
+    background), AOVs over the hits; a pixel without hits gets depth inf and zeros."""
+    color_out[y, x] = acc.color / float(samples * samples)
+    if acc.hits > 0:
+        k = float(acc.hits)
+        depth_out[y, x] = acc.depth / k
+        normal_out[y, x] = wp.normalize(acc.normal)
+        uv_out[y, x] = acc.uv / k
+        shadow_out[y, x] = acc.visibility / k
+    else:
+        depth_out[y, x] = wp.inf
+        normal_out[y, x] = wp.vec3(0.0, 0.0, 0.0)
+        uv_out[y, x] = wp.vec2(0.0, 0.0)
+        shadow_out[y, x] = 0.0
+
+
 @wp.kernel
 def shade_kernel(
     cam: CameraParams,
@@ -149,22 +210,13 @@ def shade_kernel(
     shading normal, UV after the mode's offset, light visibility of the first light."""
     y, x = wp.tid()
     n = params.samples
-    inv = 1.0 / float(n * n)
-    col_sum = wp.vec3(0.0, 0.0, 0.0)
-    nrm_sum = wp.vec3(0.0, 0.0, 0.0)
-    uv_sum = wp.vec2(0.0, 0.0)
-    depth_sum = float(0.0)
-    vis_sum = float(0.0)
-    hits = int(0)
+    acc = PixelSum()
     for s in range(n * n):
-        px = float(x) + (float(s % n) + 0.5) / float(n)
-        py = float(y) + (float(s // n) + 0.5) / float(n)
-        ray = camera_ray(cam, px, py)
+        ray = subpixel_ray(cam, x, y, s, n)
         q = wp.mesh_query_ray(surf.mesh, ray.origin, ray.direction, 1.0e30)
         if not q.result:
-            col_sum += params.background
+            acc.color += params.background
             continue
-        hits += 1
         f = q.face
         c = 3 * f
         b0 = q.u
@@ -187,8 +239,8 @@ def shade_kernel(
         pv = surf.face_pv[f]
         to_eye = -ray.direction
         # ray differentials: the neighbouring pixels' rays against the tangent plane → UV footprint
-        rx = camera_ray(cam, px + 1.0, py)
-        ry = camera_ray(cam, px, py + 1.0)
+        rx = subpixel_ray(cam, x + 1, y, s, n)  # the same sub-sample one pixel over: px + 1
+        ry = subpixel_ray(cam, x, y + 1, s, n)
         dpx = plane_hit(rx.origin, rx.direction, p, q.normal) - p
         dpy = plane_hit(ry.origin, ry.direction, p, q.normal) - p
         dx_uvz = world_to_uvz(pu, pv, n_smooth, dpx)
@@ -309,22 +361,8 @@ def shade_kernel(
             if k == 0:
                 first_vis = vis
             color += blinn_phong(normal, to_eye, to_light, vis, light.color, albedo, specular, shininess)
-        col_sum += color
-        nrm_sum += normal
-        uv_sum += uv
-        depth_sum += wp.length(point - ray.origin)
-        vis_sum += first_vis
-    color_out[y, x] = col_sum * inv
-    if hits > 0:
-        depth_out[y, x] = depth_sum / float(hits)
-        normal_out[y, x] = wp.normalize(nrm_sum)
-        uv_out[y, x] = uv_sum / float(hits)
-        shadow_out[y, x] = vis_sum / float(hits)
-    else:
-        depth_out[y, x] = wp.inf
-        normal_out[y, x] = wp.vec3(0.0, 0.0, 0.0)
-        uv_out[y, x] = wp.vec2(0.0, 0.0)
-        shadow_out[y, x] = 0.0
+        acc = add_sample(acc, color, normal, uv, wp.length(point - ray.origin), first_vis)
+    store_pixel(acc, n, y, x, color_out, depth_out, normal_out, uv_out, shadow_out)
 
 
 @wp.kernel
@@ -347,22 +385,13 @@ def ground_truth_kernel(
     shadow rays (`mesh_query_ray_anyhit`) towards every light. Same outputs as `shade_kernel`."""
     y, x = wp.tid()
     n = params.samples
-    inv = 1.0 / float(n * n)
-    col_sum = wp.vec3(0.0, 0.0, 0.0)
-    nrm_sum = wp.vec3(0.0, 0.0, 0.0)
-    uv_sum = wp.vec2(0.0, 0.0)
-    depth_sum = float(0.0)
-    vis_sum = float(0.0)
-    hits = int(0)
+    acc = PixelSum()
     for s in range(n * n):
-        px = float(x) + (float(s % n) + 0.5) / float(n)
-        py = float(y) + (float(s // n) + 0.5) / float(n)
-        ray = camera_ray(cam, px, py)
+        ray = subpixel_ray(cam, x, y, s, n)
         q = wp.mesh_query_ray(micro, ray.origin, ray.direction, 1.0e30)
         if not q.result:
-            col_sum += params.background
+            acc.color += params.background
             continue
-        hits += 1
         c = 3 * q.face
         b0 = q.u
         b1 = q.v
@@ -395,19 +424,5 @@ def ground_truth_kernel(
             color += blinn_phong(
                 normal, -ray.direction, to_light, vis, light.color, albedo, params.specular, params.shininess
             )
-        col_sum += color
-        nrm_sum += normal
-        uv_sum += uv
-        depth_sum += q.t
-        vis_sum += first_vis
-    color_out[y, x] = col_sum * inv
-    if hits > 0:
-        depth_out[y, x] = depth_sum / float(hits)
-        normal_out[y, x] = wp.normalize(nrm_sum)
-        uv_out[y, x] = uv_sum / float(hits)
-        shadow_out[y, x] = vis_sum / float(hits)
-    else:
-        depth_out[y, x] = wp.inf
-        normal_out[y, x] = wp.vec3(0.0, 0.0, 0.0)
-        uv_out[y, x] = wp.vec2(0.0, 0.0)
-        shadow_out[y, x] = 0.0
+        acc = add_sample(acc, color, normal, uv, q.t, first_vis)
+    store_pixel(acc, n, y, x, color_out, depth_out, normal_out, uv_out, shadow_out)
