@@ -47,7 +47,6 @@ otherwise exhaust memory."""
 # Child triangles of each template, as indices into a face's six local vertices
 # (corners c0, c1, c2, then the midpoints m01, m12, m20). Corners are rotated first so that for
 # one marked edge it is edge 0 (c0→c1), and for two marked edges they are edges 0 and 1.
-_T0 = np.array([[0, 1, 2]])
 _T1 = np.array([[0, 3, 2], [3, 1, 2]])
 _T2_A = np.array([[3, 1, 4], [0, 3, 4], [0, 4, 2]])  # quad c0 m01 m12 c2 cut along c0–m12
 _T2_B = np.array([[3, 1, 4], [3, 4, 2], [0, 3, 2]])  # ... cut along m01–c2
@@ -218,57 +217,68 @@ def _split_pass(state: _State, marked: np.ndarray, max_faces: int | None = None)
     fmark = marked[eid]  # (F, 3)
     count = fmark.sum(axis=1)
     n_children = count + 1
+    total = int(n_children.sum())
     if max_faces is not None:
-        _check_faces(int(n_children.sum()), max_faces)
+        _check_faces(total, max_faces)
+    start = np.cumsum(n_children) - n_children
+    faces = np.empty((total, 3), dtype=np.int64)
+    uvs = None if state.uvs is None else np.empty((total, 3, 2))
+    normals = None if state.normals is None else np.empty((total, 3, 3))
+    source = np.repeat(state.source, n_children)
+    # unchanged faces are copied; the others are rebuilt from templates
+    kept = np.flatnonzero(count == 0)
+    if len(kept) == len(count):
+        return _State(positions, state.faces, state.uvs, state.normals, state.source)
+    if len(kept):
+        faces[start[kept]] = state.faces[kept]
+        if uvs is not None:
+            uvs[start[kept]] = state.uvs[kept]
+        if normals is not None:
+            normals[start[kept]] = state.normals[kept]
+    split = slice(None) if len(kept) == 0 else np.flatnonzero(count > 0)
+    fmark, count, start = fmark[split], count[split], start[split]
+
     # rotate corners: one marked edge → edge 0; two marked → edges 0, 1 (edge 2 unmarked)
     first_marked = np.argmax(fmark, axis=1)
     first_unmarked = np.argmax(~fmark, axis=1)
     shift = np.where(count == 1, first_marked, np.where(count == 2, (first_unmarked + 1) % 3, 0))
-    if shift.any():
-        rot = (np.arange(3)[None, :] + shift[:, None]) % 3  # rotated corner k = original corner rot[k]
+    rot = (np.arange(3)[None, :] + shift[:, None]) % 3 if shift.any() else None
 
-        def rotate(a):
-            return None if a is None else np.take_along_axis(a, rot.reshape(rot.shape + (1,) * (a.ndim - 2)), 1)
-    else:
-
-        def rotate(a):
-            return a
-
-    corner_v = rotate(state.faces)
-    mid_v = mid_index[rotate(eid)]  # rotated edge k = original edge rot[k]
-    local_v = np.concatenate([corner_v, mid_v], axis=1)  # (F, 6)
-
-    def local(attr):
-        if attr is None:
+    def rotate(a):  # rotated corner k = original corner rot[k]; rotated edge k = original edge rot[k]
+        if a is None:
             return None
-        c = rotate(attr)
-        # unnormalised normals: the result's are normalize(linear interpolation) of the source's
-        return np.concatenate([c, 0.5 * (c + np.roll(c, -1, axis=1))], axis=1)  # (F, 6, C)
+        a = a[split]
+        return a if rot is None else np.take_along_axis(a, rot.reshape(rot.shape + (1,) * (a.ndim - 2)), 1)
 
+    def local(attr):  # (n, 6, C): the corners, then the face's own edge-midpoint values
+        c = rotate(attr)
+        if c is None:
+            return None
+        # normals stay unnormalised: the result's are normalize(linear interpolation) of the input's
+        return np.concatenate([c, 0.5 * (c + np.roll(c, -1, axis=1))], axis=1)
+
+    local_v = np.concatenate([rotate(state.faces), mid_index[rotate(eid)]], axis=1)
     local_uv = local(state.uvs)
     local_n = local(state.normals)
 
     # two marked edges: cut the quad c0 m01 m12 c2 along its shorter diagonal (ties: c0–m12)
-    lp = positions[local_v]
-    diag_a = np.linalg.norm(lp[:, 0] - lp[:, 4], axis=1)
-    diag_b = np.linalg.norm(lp[:, 3] - lp[:, 2], axis=1)
-    pattern = np.where(count == 2, np.where(diag_b < diag_a, 4, 2), count)  # 0, 1, 2 (A), 3, 4 (B)
-    templates = {0: _T0, 1: _T1, 2: _T2_A, 3: _T3, 4: _T2_B}
-
-    start = np.concatenate([[0], np.cumsum(n_children)[:-1]])
-    total = int(n_children.sum())
-    faces = np.empty((total, 3), dtype=np.int64)
-    uvs = None if local_uv is None else np.empty((total, 3, 2))
-    normals = None if local_n is None else np.empty((total, 3, 3))
-    source = np.repeat(state.source, n_children)
+    pattern = count.copy()
+    two = np.flatnonzero(count == 2)
+    if len(two):
+        lp = positions[local_v[two]]
+        diag_a = np.linalg.norm(lp[:, 0] - lp[:, 4], axis=1)
+        diag_b = np.linalg.norm(lp[:, 3] - lp[:, 2], axis=1)
+        pattern[two[diag_b < diag_a]] = 4
+    templates = {1: _T1, 2: _T2_A, 3: _T3, 4: _T2_B}  # 4: the two-edge template cut the other way
     for p, tpl in templates.items():
         sel = np.flatnonzero(pattern == p)
         if len(sel) == 0:
             continue
         whole = len(sel) == len(pattern)
-        dst = (start[sel][:, None] + np.arange(len(tpl))).reshape(-1)
-        if whole and p == 3:
-            dst = slice(None)  # every face 1→4 (uniform): children are already in order
+        if whole and p == 3 and len(kept) == 0:
+            dst = slice(None)  # every face 1→4 (uniform): the children are already in order
+        else:
+            dst = (start[sel][:, None] + np.arange(len(tpl))).reshape(-1)
         faces[dst] = (local_v if whole else local_v[sel])[:, tpl].reshape(-1, 3)
         if uvs is not None:
             uvs[dst] = (local_uv if whole else local_uv[sel])[:, tpl].reshape(-1, 3, 2)

@@ -198,6 +198,7 @@ def shade_kernel(
     albedo_map: MipTexture,
     horizon: wp.array3d(dtype=float),
     lights: wp.array(dtype=Light),
+    row0: int,
     color_out: wp.array2d(dtype=wp.vec3),
     depth_out: wp.array2d(dtype=float),
     normal_out: wp.array2d(dtype=wp.vec3),
@@ -208,7 +209,8 @@ def shade_kernel(
     AOVs: depth = distance along the camera ray from its origin (the eye; for orthographic
     cameras the film point) to the shaded point (inf on background), world-space
     shading normal, UV after the mode's offset, light visibility of the first light."""
-    y, x = wp.tid()
+    local_y, x = wp.tid()
+    y = local_y + row0  # rows [row0, row0 + launch rows): the CPU renders row chunks in parallel
     n = params.samples
     acc = PixelSum()
     for s in range(n * n):
@@ -375,6 +377,7 @@ def ground_truth_kernel(
     albedo_map: MipTexture,
     lights: wp.array(dtype=Light),
     shadow_offset: float,
+    row0: int,
     color_out: wp.array2d(dtype=wp.vec3),
     depth_out: wp.array2d(dtype=float),
     normal_out: wp.array2d(dtype=wp.vec3),
@@ -383,7 +386,8 @@ def ground_truth_kernel(
 ):
     """The reference: camera rays against the displaced micro-mesh, its smooth normals, and real
     shadow rays (`mesh_query_ray_anyhit`) towards every light. Same outputs as `shade_kernel`."""
-    y, x = wp.tid()
+    local_y, x = wp.tid()
+    y = local_y + row0  # rows [row0, row0 + launch rows): the CPU renders row chunks in parallel
     n = params.samples
     acc = PixelSum()
     for s in range(n * n):
