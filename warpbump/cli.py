@@ -258,12 +258,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ck.add_argument("mesh", help="mesh file (.obj .ply .stl .glb .gltf)")
     ck.add_argument("--height", default=None, help="height map to displace by (.png or .exr)")
-    ck.add_argument("--scale", type=float, default=None, help="displacement scale in mesh units (with --height)")
+    ck.add_argument(
+        "--scale", type=float, default=None, help="displacement scale in mesh units (with --height)"
+    )
     ck.add_argument("--mid-level", type=float, default=0.0, help="height that does not move (default 0)")
     group = ck.add_mutually_exclusive_group()
-    group.add_argument("--subdivide", type=int, default=None, metavar="L", help="uniform 1→4 subdivision levels")
-    group.add_argument("--edge-length", type=float, default=None, metavar="E",
-                       help="adaptive subdivision to edges ≤ E mesh units")
+    group.add_argument(
+        "--subdivide", type=int, default=None, metavar="L", help="uniform 1→4 subdivision levels"
+    )
+    group.add_argument(
+        "--edge-length",
+        type=float,
+        default=None,
+        metavar="E",
+        help="adaptive subdivision to edges ≤ E mesh units",
+    )
     ck.add_argument("--report", default=None, help="write a JSON report (face ids and pairs)")
     ck.add_argument("--screenshot", default=None, help="write a PNG of the diagnostics (offscreen)")
     ck.add_argument("--save-mesh", default=None, help="write the displaced mesh (.obj .ply .glb)")
@@ -569,8 +578,10 @@ def cmd_check(args: argparse.Namespace) -> int:
     data.update({"file": str(args.mesh), "faces": mesh.n_faces, "seconds_total": elapsed})
     predicted = None
     if prediction is not None:
+        from .types import IntersectionFlag
+
         predicted = prediction.folds_at(1.0)
-        detected = report.face_flags != 0
+        detected = (report.face_flags & (IntersectionFlag.INTERSECTING | IntersectionFlag.FLIPPED)) != 0
         data["prediction"] = {
             "predicted_fold_faces": int(np.count_nonzero(predicted)),
             "largest_safe_scale_factor": prediction.largest_safe_scale,
@@ -587,12 +598,25 @@ def cmd_check(args: argparse.Namespace) -> int:
     if args.screenshot or args.show:
         from .viz.intersections import show_diagnostics
 
-        show_diagnostics(mesh, report.face_flags, pairs=report.pairs, predicted=predicted,
-                         screenshot=args.screenshot, show=args.show, title=Path(args.mesh).name)
+        show_diagnostics(
+            mesh,
+            report.face_flags,
+            pairs=report.pairs,
+            predicted=predicted,
+            screenshot=args.screenshot,
+            show=args.show,
+            title=Path(args.mesh).name,
+        )
     folds = "" if prediction is None else f", {int(np.count_nonzero(predicted))} predicted-fold faces"
-    print(f"{args.mesh}: {mesh.n_faces} faces, {report.n_intersecting_faces} intersecting faces in "
-          f"{len(report.pairs)} pairs{folds}, {elapsed:.2f} s on {report.device}")
-    return 1 if len(report.pairs) else 0
+    print(
+        f"{args.mesh}: {mesh.n_faces} faces, {report.n_intersecting_faces} intersecting faces in "
+        f"{len(report.pairs)} pairs{folds}, {elapsed:.2f} s on {report.device}"
+    )
+    from .types import IntersectionFlag
+
+    # a folded (flipped) surface is as broken as an intersecting one; degenerate faces are only reported
+    broken = (report.face_flags & (IntersectionFlag.INTERSECTING | IntersectionFlag.FLIPPED)) != 0
+    return 1 if broken.any() else 0
 
 
 def _shading_modes():

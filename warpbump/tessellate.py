@@ -17,11 +17,13 @@ for all the triangles that share it, and a marked edge gets exactly one new vert
 watertight and boundaries keep their shape (boundary edges are only subdivided).
 
 Per-corner attributes are interpolated *per corner*: the midpoint corner of a face gets the
-average of that face's own two corner UVs (and the normalised average of its two corner normals),
-so UV seams and hard edges stay split — the midpoint position is shared, its UVs and normals may
-differ per side. UVs are therefore exactly the source triangle's affine UV map at every new
-vertex. ``face_polygons`` of the result holds, for every triangle, the index of the *input
-triangle* it came from (``mesh.face_polygons[result.face_polygons]`` gives the input's polygons).
+average of that face's own two corner UVs (and of its two corner normals), so UV seams and hard
+edges stay split — the midpoint position is shared, its UVs and normals may differ per side. At
+every result corner the UV is exactly the source triangle's affine UV map and the normal is the
+normalised linear interpolation of the source triangle's corner normals. ``face_polygons`` of the
+result holds, for every triangle, the index of the *input triangle* it came from
+(``mesh.face_polygons[result.face_polygons]`` gives the input's polygons); the children of a source
+triangle are contiguous and in source order.
 
 Texel density (``texel_density=(W, H)``): an edge is too long when, on EITHER side of it (each face
 that uses it, with that face's own UVs), its UV extent in texels ``‖(Δu·W, Δv·H)‖`` exceeds 1.
@@ -40,9 +42,9 @@ from .types import InputError
 
 __all__ = ["DEFAULT_MAX_FACES", "tessellate"]
 
-DEFAULT_MAX_FACES = 50_000_000
-"""Refuse (InputError) to produce more triangles than this: a typo in a target length would
-otherwise exhaust memory."""
+DEFAULT_MAX_FACES = 20_000_000
+"""Refuse (InputError) to produce more triangles than this (≈ 3 GB of faces, UVs and normals): a
+typo in a target length would otherwise exhaust memory."""
 
 # Child triangles of each template, as indices into a face's six local vertices
 # (corners c0, c1, c2, then the midpoints m01, m12, m20). Corners are rotated first so that for

@@ -52,3 +52,17 @@ WELD_RELATIVE_TOLERANCE = 0.0
 
 # A triangle whose UV area is below this (in UV units squared) has no usable texture mapping.
 MIN_UV_AREA = 1e-12
+
+
+class IntersectionFlag(enum.IntFlag):
+    """Per-face diagnostic bits of `warpbump.intersect` (stored as uint8)."""
+
+    NONE = 0
+    INTERSECTING = 1
+    """The face's interior meets another face's interior (see `warpbump.intersect`)."""
+    FLIPPED = 2
+    """Inverted relative to the reference (undisplaced) face."""
+    DEGENERATE = 4
+    """(Relatively) zero area: no plane, skipped by the intersection test."""
+    PREDICTED_FOLD = 8
+    """The fold predictor says this face folds at the requested strength."""

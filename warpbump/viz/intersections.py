@@ -86,19 +86,30 @@ def show_diagnostics(
     poly.cell_data["category"] = cat
     plotter = pv.Plotter(off_screen=not show, window_size=window_size)
     plotter.set_background("white")
-    colours = [c for _, c in CATEGORIES]
-    plotter.add_mesh(
-        poly,
-        scalars="category",
-        cmap=colours,
-        clim=(-0.5, len(CATEGORIES) - 0.5),
-        categories=True,
-        show_scalar_bar=False,
-        show_edges=mesh.n_faces <= 20000,
-        edge_color="#6b7078",
-        line_width=0.3,
-        smooth_shading=False,
-    )
+    edges = mesh.n_faces <= 20000
+    clean = np.flatnonzero(cat == 0)
+    flagged = np.flatnonzero(cat != 0)
+    # Problems often sit inside the surface (folds through the interior): draw the clean faces
+    # translucent when anything is flagged, the flagged ones opaque in their category colour.
+    if len(clean):
+        plotter.add_mesh(
+            poly.extract_cells(clean),
+            color=CATEGORIES[0][1],
+            opacity=0.3 if len(flagged) else 1.0,
+            show_edges=edges,
+            edge_color="#6b7078",
+            line_width=0.3,
+        )
+    for k, (_, colour) in enumerate(CATEGORIES[1:], start=1):
+        faces = np.flatnonzero(cat == k)
+        if len(faces):
+            plotter.add_mesh(
+                poly.extract_cells(faces),
+                color=colour,
+                show_edges=edges,
+                edge_color="#30343b",
+                line_width=0.3,
+            )
     if pairs is not None and len(pairs):
         hot = np.unique(np.asarray(pairs).reshape(-1))
         plotter.add_mesh(
@@ -114,9 +125,9 @@ def show_diagnostics(
     if predicted is not None and np.any(predicted):
         plotter.add_mesh(poly.extract_cells(np.flatnonzero(predicted)), color=FOLD_COLOUR, opacity=0.45)
         legend.append([f"predicted fold ({int(np.count_nonzero(predicted))})", FOLD_COLOUR])
-    plotter.add_legend(legend, bcolor="white", face="rectangle", size=(0.28, 0.2))
+    plotter.add_legend(legend, bcolor="white", face="rectangle", loc="upper left", size=(0.34, 0.22))
     if title:
-        plotter.add_text(title, font_size=10, color="black")
+        plotter.add_text(title, position="lower_left", font_size=10, color="black")
     plotter.camera_position = "iso"
     plotter.reset_camera()
     written = None

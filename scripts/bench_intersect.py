@@ -1,0 +1,136 @@
+"""Self-intersection throughput on a ≥ 1M-triangle displaced mesh.
+
+The mesh is `procedural.bumpy_sphere(rings, segments)` (default 512 × 1024 = 1,046,528 triangles):
+a unit UV sphere displaced radially by amplitude·sin(f·x)·cos(f·y)·sin(f·z), checked against the
+undisplaced `uv_sphere` of the same tessellation as the reference (so the FLIPPED test runs too).
+A small mesh is checked first so kernel compilation is excluded; then the big mesh is checked
+`--repeat` times. One JSON line per run and a final "best" line: seconds (whole check), its phases
+(weld, BVH build, narrow-phase kernels, host), triangles/s, candidate pairs (narrow-phase tests)
+and the pairs found. A last line times `predict_folds` (NumPy) on the same displacement. Needs
+only warp and numpy.
+
+    python scripts/bench_intersect.py [--device cuda:0] [--rings 512] [--segments 1024]
+        [--amplitude 0.03] [--frequency 5] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+import warp as wp
+
+from warpbump import _warp, procedural
+from warpbump.intersect import check_self_intersections, predict_folds
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--device", default=None, help="Warp device (default: Warp's default device)")
+    ap.add_argument("--rings", type=int, default=512)
+    ap.add_argument("--segments", type=int, default=1024)
+    ap.add_argument("--amplitude", type=float, default=0.03)
+    ap.add_argument("--frequency", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+
+    _warp.init()
+    device = _warp.resolve_device(args.device)
+    common = {
+        "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+        "device": str(device),
+        "device_name": device.name,
+        "host": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "warp": wp.__version__,
+    }
+
+    t0 = time.perf_counter()
+    mesh = procedural.bumpy_sphere(
+        args.rings, args.segments, amplitude=args.amplitude, frequency=args.frequency
+    )
+    reference = procedural.uv_sphere(1.0, args.rings, args.segments)
+    build = time.perf_counter() - t0
+    n = mesh.n_faces
+    print(
+        json.dumps(
+            {
+                **common,
+                "stage": "setup",
+                "triangles": n,
+                "vertices": mesh.n_vertices,
+                "mesh_build_seconds": build,
+            }
+        ),
+        flush=True,
+    )
+
+    t0 = time.perf_counter()
+    small = procedural.bumpy_sphere(8, 16)
+    check_self_intersections(small, reference=procedural.uv_sphere(1.0, 8, 16), device=str(device))
+    print(
+        json.dumps(
+            {**common, "stage": "warmup", "compile_and_small_check_seconds": time.perf_counter() - t0}
+        ),
+        flush=True,
+    )
+
+    best = None
+    for run in range(args.repeat):
+        report = check_self_intersections(mesh, reference=reference, device=str(device))
+        row = {
+            **common,
+            "stage": "check",
+            "run": run,
+            "triangles": n,
+            "seconds": report.seconds,
+            "triangles_per_second": n / report.seconds,
+            "bvh_build_seconds": report.timings["bvh"],
+            "weld_seconds": report.timings["weld"],
+            "narrow_phase_seconds": report.timings["narrow"],
+            "host_seconds": report.timings["host"],
+            "narrow_triangles_per_second": n / report.timings["narrow"],
+            "candidate_pairs": report.n_candidate_pairs,
+            "intersecting_pairs": len(report.pairs),
+            "intersecting_faces": report.n_intersecting_faces,
+            "flipped_faces": len(report.flipped_faces),
+            "degenerate_faces": len(report.degenerate_faces),
+            "pair_buffer_reruns": report.timings["reruns"],
+        }
+        print(json.dumps(row), flush=True)
+        if best is None or row["seconds"] < best["seconds"]:
+            best = row
+    print(json.dumps({**best, "stage": "best", "repeat": args.repeat}), flush=True)
+
+    # the fold predictor on the same displacement (radial offset = along the sphere's normals)
+    t0 = time.perf_counter()
+    displacement = np.linalg.norm(mesh.positions, axis=1) - 1.0
+    prediction = predict_folds(reference, displacement)
+    print(
+        json.dumps(
+            {
+                **common,
+                "stage": "predict_folds",
+                "triangles": n,
+                "seconds": time.perf_counter() - t0,
+                "largest_safe_scale": prediction.largest_safe_scale
+                if np.isfinite(prediction.largest_safe_scale)
+                else None,
+                "predicted_fold_faces": int(prediction.folds_at(1.0).sum()),
+            }
+        ),
+        flush=True,
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,453 @@
+"""Self-intersection detection and fold prediction (warpbump.intersect).
+
+Exact flagged-face sets on constructed meshes, scale independence, and agreement with an
+independent brute-force oracle that evaluates the definition ("the open triangles meet") in exact
+integer/rational arithmetic on every pair.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from warpbump import procedural
+from warpbump.intersect import (
+    check_self_intersections,
+    face_critical_strength,
+    predict_folds,
+    principal_curvatures,
+)
+from warpbump.mesh import Mesh
+from warpbump.types import InputError, IntersectionFlag
+
+INTERSECTING = int(IntersectionFlag.INTERSECTING)
+FLIPPED = int(IntersectionFlag.FLIPPED)
+DEGENERATE = int(IntersectionFlag.DEGENERATE)
+
+
+def flagged(report, flag) -> set[int]:
+    return set(np.flatnonzero(report.face_flags & flag).tolist())
+
+
+def pair_set(report) -> set[tuple[int, int]]:
+    return {(int(a), int(b)) for a, b in report.pairs}
+
+
+def tris(*triangles) -> Mesh:
+    """A triangle soup mesh (positions repeated per triangle; the checker welds them)."""
+    pos = np.array(triangles, dtype=np.float64).reshape(-1, 3)
+    return Mesh(pos, np.arange(len(pos)).reshape(-1, 3))
+
+
+# --------------------------------------------------------------------------- constructions
+def extrude(polyline, n_cols: int = 3, depth: float = 1.5) -> Mesh:
+    """Extrude a polyline in the (x, z) plane along y. Strip k (polyline points k → k+1) has
+    faces 2·n_cols·k … 2·n_cols·(k+1) − 1; its normal is (−dz, 0, dx) (left of the direction)."""
+    poly = np.asarray(polyline, dtype=np.float64)
+    m = len(poly)
+    ys = np.linspace(0.0, depth, n_cols + 1)
+    pos = np.array([[x, y, z] for x, z in poly for y in ys])
+
+    def vid(k, c):
+        return k * (n_cols + 1) + c
+
+    faces = []
+    for k in range(m - 1):
+        for c in range(n_cols):
+            a, b, cc, d = vid(k, c), vid(k + 1, c), vid(k + 1, c + 1), vid(k, c + 1)
+            faces += [[a, b, cc], [a, cc, d]]
+    return Mesh(pos, np.array(faces))
+
+
+def strip_faces(k: int, n_cols: int = 3) -> set[int]:
+    return set(range(2 * n_cols * k, 2 * n_cols * (k + 1)))
+
+
+# The folded spike: a tall narrow fin (0.25 wide, 3.5 tall) on a plane, extruded along y. Its tip
+# A = (0.125, 3.5) is folded over to A' = (3.5, -0.5): strip 4 (P1 → A') now crosses the fin's right
+# wall (strip 6, at z = 2.75) and the plane (strip 9, at x = 3.0); strip 5 (A' → P3) crosses the
+# plane (strip 9, at x ≈ 3.036). Strips 4 and 5 are turned over (FLIPPED).
+_PLANE_LEFT = [(-3.0, 0.0), (-2.0, 0.0), (-1.0, 0.0), (0.0, 0.0)]
+_PLANE_RIGHT = [(1.25, 0.0), (2.25, 0.0), (3.25, 0.0), (4.25, 0.0), (5.25, 0.0)]
+_FIN = [(0.0, 3.0), (0.125, 3.5), (0.25, 3.0), (0.25, 0.0)]
+_FIN_FOLDED = [(0.0, 3.0), (3.5, -0.5), (0.25, 3.0), (0.25, 0.0)]
+
+
+def spike(folded: bool) -> Mesh:
+    return extrude(_PLANE_LEFT + (_FIN_FOLDED if folded else _FIN) + _PLANE_RIGHT)
+
+
+# U channel: left wall x = -0.5 (strips 0-7, top to bottom), floor (strips 8-11), right wall
+# x = 0.5 (strips 12-19, bottom to top); rows every 0.25 up to z = 2; normals point inside.
+def channel() -> Mesh:
+    zs = np.arange(8, -1, -1) * 0.25
+    left = [(-0.5, z) for z in zs]
+    floor = [(-0.25, 0.0), (0.0, 0.0), (0.25, 0.0), (0.5, 0.0)]
+    right = [(0.5, z) for z in zs[::-1][1:]]
+    return extrude(left + floor + right)
+
+
+def channel_displacement(mesh: Mesh) -> np.ndarray:
+    """0 up to z = 0.5, then a ramp to 0.8 at z = 2: the walls meet at z = 1.4375 (inside the
+    band 1.25 … 1.5 = left strip 2 and right strip 17), where each has moved by half the gap."""
+    z = mesh.positions[:, 2]
+    return 0.8 * np.clip((z - 0.5) / 1.5, 0.0, 1.0)
+
+
+# ------------------------------------------------------------------------------ exact oracle
+def _sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _overlap_2d(A, B) -> bool:
+    """Open 2-D triangles overlap iff no edge line of either weakly separates them."""
+    for X, Y in ((A, B), (B, A)):
+        for k in range(3):
+            a, b, c = X[k], X[(k + 1) % 3], X[(k + 2) % 3]
+            e = (b[0] - a[0], b[1] - a[1])
+            side = e[0] * (c[1] - a[1]) - e[1] * (c[0] - a[0])
+            if all((e[0] * (y[1] - a[1]) - e[1] * (y[0] - a[0])) * side <= 0 for y in Y):
+                return False
+    return True
+
+
+def _chord(P, d, u):
+    ts = [Fraction(_dot(u, P[k])) for k in range(3) if d[k] == 0]
+    for i in range(3):
+        j = (i + 1) % 3
+        if d[i] * d[j] < 0:
+            ts.append(Fraction(_dot(u, P[i])) + Fraction(_dot(u, _sub(P[j], P[i])) * d[i], d[i] - d[j]))
+    return min(ts), max(ts)
+
+
+def oracle_pair(P, Q) -> bool:
+    """Do the open triangles P, Q (3 integer points each) meet? Exact; no topology used."""
+    n1 = _cross(_sub(P[1], P[0]), _sub(P[2], P[0]))
+    n2 = _cross(_sub(Q[1], Q[0]), _sub(Q[2], Q[0]))
+    dp = [_dot(n2, _sub(p, Q[0])) for p in P]
+    if all(x == 0 for x in dp):
+        axis = max(range(3), key=lambda k: abs(n2[k]))
+        keep = [k for k in range(3) if k != axis]
+        return _overlap_2d([(p[keep[0]], p[keep[1]]) for p in P], [(q[keep[0]], q[keep[1]]) for q in Q])
+    dq = [_dot(n1, _sub(q, P[0])) for q in Q]
+    if not (min(dp) < 0 < max(dp)) or not (min(dq) < 0 < max(dq)):
+        return False
+    u = _cross(n1, n2)
+    lo1, hi1 = _chord(P, dp, u)
+    lo2, hi2 = _chord(Q, dq, u)
+    return max(lo1, lo2) < min(hi1, hi2)
+
+
+def oracle(int_positions: np.ndarray, faces: np.ndarray) -> tuple[set, set]:
+    """(pairs, degenerate faces) by brute force over all pairs, exact integer arithmetic."""
+    pts = [tuple(int(c) for c in p) for p in int_positions]
+    tri = [[pts[i] for i in f] for f in faces]
+    bad = set()
+    for f, t in enumerate(tri):
+        if _cross(_sub(t[1], t[0]), _sub(t[2], t[0])) == (0, 0, 0):
+            bad.add(f)
+    lo = [tuple(min(p[k] for p in t) for k in range(3)) for t in tri]
+    hi = [tuple(max(p[k] for p in t) for k in range(3)) for t in tri]
+    pairs = set()
+    for i in range(len(tri)):
+        for j in range(i + 1, len(tri)):
+            if i in bad or j in bad:
+                continue
+            if any(hi[i][k] < lo[j][k] or hi[j][k] < lo[i][k] for k in range(3)):
+                continue  # exact: disjoint closed boxes
+            if oracle_pair(tri[i], tri[j]):
+                pairs.add((i, j))
+    return pairs, bad
+
+
+def random_case(rng, kind: str):
+    """(integer positions, faces, float scale) of a small random mesh with many shared vertices."""
+    if kind == "lattice":  # tiny integer lattice: lots of exact touching / coplanar contacts
+        ipos = rng.integers(0, 4, size=(14, 3))
+        n_faces, scale = 18, 0.5
+    elif kind == "planar":  # everything in z = 0: coplanar overlaps and touches
+        ipos = np.concatenate([rng.integers(0, 5, size=(12, 2)), np.zeros((12, 1), np.int64)], 1)
+        n_faces, scale = 16, 0.25
+    elif kind == "float":  # generic 20-bit coordinates
+        ipos = rng.integers(0, 2**20, size=(12, 3))
+        n_faces, scale = 24, 2.0**-20
+    else:  # "seam": generic coordinates, some positions duplicated under other vertex ids
+        base = rng.integers(0, 2**20, size=(9, 3))
+        ipos = np.concatenate([base, base[rng.integers(0, 9, size=5)]])
+        n_faces, scale = 24, 2.0**-20
+    faces = np.array([rng.choice(len(ipos), 3, replace=False) for _ in range(n_faces)])
+    return ipos, faces, scale
+
+
+# ------------------------------------------------------------------------------ constructed
+def test_sphere_at_rest_is_clean(device):
+    sphere = procedural.uv_sphere(1.0, 12, 24)
+    report = check_self_intersections(sphere, reference=sphere, device=device)
+    assert report.clean
+    assert report.pairs.shape == (0, 2)
+    assert report.n_intersecting_faces == 0
+    assert report.n_candidate_pairs > sphere.n_faces  # the broad phase did see the neighbours
+    # a full triangle soup of it (every adjacency only through bit-identical positions) too
+    soup = Mesh(sphere.corner_positions().reshape(-1, 3), np.arange(3 * sphere.n_faces).reshape(-1, 3))
+    assert check_self_intersections(soup, device=device).clean
+
+
+def test_sphere_pushed_in_beyond_its_radius_is_flipped_everywhere(device):
+    """d = −1.5 R along the normals maps the sphere (nearly) to −0.5·x: an embedded, everted
+    sphere. No face intersects another and every face keeps its normal *vector*, but every face
+    went through a point collapse: all faces are FLIPPED (det J > 0, tr J < 0), none INTERSECTING."""
+    sphere = procedural.uv_sphere(1.0, 12, 24)
+    prediction = predict_folds(sphere, np.full(sphere.n_vertices, -1.5))
+    pushed = sphere.replace(positions=prediction.displaced_positions())
+    n0 = sphere.face_normals()
+    assert np.all(np.einsum("ij,ij->i", pushed.face_normals(), n0) > 0)  # the naive test sees nothing
+    report = check_self_intersections(pushed, reference=sphere, device=device)
+    assert flagged(report, FLIPPED) == set(range(sphere.n_faces))
+    assert flagged(report, INTERSECTING) == set()
+    assert np.all(prediction.folds_at(1.0))
+
+
+def test_folded_spike_exact_faces(device):
+    rest, folded = spike(False), spike(True)
+    assert check_self_intersections(rest, reference=rest, device=device).clean
+    report = check_self_intersections(folded, reference=rest, device=device)
+    assert flagged(report, INTERSECTING) == strip_faces(4) | strip_faces(5) | strip_faces(6) | strip_faces(9)
+    assert flagged(report, FLIPPED) == strip_faces(4) | strip_faces(5)
+    assert flagged(report, DEGENERATE) == set()
+    # every intersecting pair joins the tip (strips 4, 5) to the wall (6) or the plane (9)
+    tip = strip_faces(4) | strip_faces(5)
+    assert all((a in tip) != (b in tip) for a, b in report.pairs)
+    data = report.to_json()
+    assert data["intersecting_faces"] == sorted(flagged(report, INTERSECTING))
+    assert data["pairs"] == report.pairs.tolist()
+    assert data["n_pairs"] == len(report.pairs) > 0
+
+
+def test_channel_walls_pushed_together_detected_not_predicted(device):
+    mesh = channel()
+    d = channel_displacement(mesh)
+    prediction = predict_folds(mesh, d)
+    assert not prediction.curvature_folds.any()  # flat walls: 1 + d·κ = 1 everywhere
+    assert not prediction.folds_at(1.0).any()  # no face folds locally either
+    assert np.isinf(prediction.largest_safe_scale)
+    moved = mesh.replace(positions=prediction.displaced_positions())
+    report = check_self_intersections(moved, reference=mesh, device=device)
+    assert flagged(report, INTERSECTING) == strip_faces(2) | strip_faces(17)
+    assert flagged(report, FLIPPED) == set()
+    # half the push keeps a gap: clean
+    half = mesh.replace(positions=prediction.displaced_positions(0.5))
+    assert check_self_intersections(half, reference=mesh, device=device).clean
+
+
+def test_pair_buffer_overflow_reruns(device):
+    mesh = channel()
+    moved = mesh.replace(positions=predict_folds(mesh, channel_displacement(mesh)).displaced_positions())
+    full = check_self_intersections(moved, device=device)
+    small = check_self_intersections(moved, device=device, pair_capacity=1)
+    assert len(full.pairs) > 1
+    assert small.timings["reruns"] == 1
+    np.testing.assert_array_equal(small.pairs, full.pairs)
+    np.testing.assert_array_equal(small.face_flags, full.face_flags)
+
+
+def test_edge_neighbours_touch_but_do_not_intersect(device):
+    v0, v1 = (0.0, 0.0, 0.0), (1.0, 0.0, 0.0)
+    apex = (0.3, 0.8, 0.0)
+    for angle in (np.pi, np.pi / 2, 0.2, 1e-4, 1e-7):  # dihedral angle between the two faces
+        other = (0.6, 0.9 * np.cos(angle), 0.9 * np.sin(angle))
+        report = check_self_intersections(tris((v0, v1, apex), (v1, v0, other)), device=device)
+        assert report.clean, angle
+    # exactly folded back onto its neighbour: coplanar, apexes on the same side → overlap
+    report = check_self_intersections(tris((v0, v1, apex), (v1, v0, (0.6, 0.9, 0.0))), device=device)
+    assert pair_set(report) == {(0, 1)}
+    # touching along part of an edge without sharing vertices (T-junction), coplanar or not
+    big = ((0.0, 0.0, 0.0), (2.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+    for third in ((1.0, -1.0, 0.0), (1.0, -1.0, 1.0), (1.0, 1.0, 1.0)):
+        report = check_self_intersections(tris(big, ((0.5, 0.0, 0.0), (1.5, 0.0, 0.0), third)), device=device)
+        assert report.clean, third
+    # a flat grid, rotated off the axes (near-coplanar rounding everywhere): clean; so is any
+    # height field over it (a graph is embedded), however small its relief
+    plane = procedural.plane(2.0, 8)
+    q, _ = np.linalg.qr(np.random.default_rng(3).normal(size=(3, 3)))
+    noise = np.random.default_rng(4).uniform(-1.0, 1.0, plane.n_vertices)
+    for relief in (0.0, 1e-15, 1e-12, 1e-9, 1e-6, 1e-3):
+        pos = plane.positions + relief * noise[:, None] * [0.0, 0.0, 1.0]
+        rotated = plane.replace(positions=pos @ q.T + 0.3)
+        assert check_self_intersections(rotated, device=device).clean, relief
+
+
+def test_vertex_neighbours_touching_vs_crossing(device):
+    v = (0.0, 0.0, 0.0)
+    base = (v, (1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+    touching = [
+        (v, (-1.0, 0.0, 0.5), (0.0, -1.0, 0.3)),  # only the vertex
+        (v, (0.3, 0.3, 0.0), (0.2, 0.1, 1.0)),  # an edge from v lies on the face, from one side
+        (v, (0.5, 0.0, 0.0), (0.5, -0.5, 0.0)),  # coplanar, touching along a boundary segment
+        (v, (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0)),  # coplanar, only the vertex
+    ]
+    for t in touching:
+        assert check_self_intersections(tris(base, t), device=device).clean, t
+    crossing = [
+        (v, (0.3, 0.3, -0.5), (0.3, 0.3, 0.5)),  # the opposite edge stabs the face
+        (v, (0.2, 0.6, -1.0), (0.6, 0.2, 1.0)),
+        (v, (0.5, 0.2, 0.0), (0.2, 0.5, 0.0)),  # coplanar, inside
+        (v, (0.6, 0.6, 0.0), (0.3, -0.5, 0.0)),  # coplanar, partly overlapping
+        # both chords end on the same point of the hypotenuse: the open triangles still share
+        # the open segment v → (0.5, 0.5, 0) (CGAL's "opposite edge hits the face" agrees)
+        (v, (0.5, 0.5, -1.0), (0.5, 0.5, 1.0)),
+    ]
+    for t in crossing:
+        report = check_self_intersections(tris(base, t), device=device)
+        assert pair_set(report) == {(0, 1)}, t
+        assert flagged(report, INTERSECTING) == {0, 1}
+
+
+def test_duplicate_and_degenerate_faces(device):
+    pos = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0.2, 0.2, -1], [0.4, 0.4, 1], [0.3, 0.3, 0]])
+    seam = np.concatenate([pos, pos[:3]])  # vertices 7, 8, 9 are copies of 0, 1, 2
+    faces = np.array(
+        [
+            [0, 1, 2],
+            [1, 3, 2],
+            [0, 1, 2],  # duplicate of face 0
+            [0, 2, 1],  # duplicate of face 0, reversed
+            [4, 5, 6],  # collinear: degenerate (and it pierces face 0, ignored)
+            [7, 8, 9],  # the same triangle through UV-seam copies
+        ]
+    )
+    report = check_self_intersections(Mesh(seam, faces), device=device)
+    assert pair_set(report) == {(0, 2), (0, 3), (0, 5), (2, 3), (2, 5), (3, 5)}
+    assert flagged(report, DEGENERATE) == {4}
+    assert flagged(report, INTERSECTING) == {0, 2, 3, 5}
+    assert report.partner_counts.tolist() == [3, 0, 3, 3, 0, 3]
+
+
+def test_scale_independence(device, rng):
+    mesh = spike(True)
+    ipos, faces, _ = random_case(rng, "float")
+    soup = Mesh(ipos * 2.0**-20, faces)
+    for m in (mesh, soup):
+        ref = check_self_intersections(m, device=device)
+        for s in (1e-3, 1e3):
+            scaled = check_self_intersections(m.replace(positions=m.positions * s), device=device)
+            np.testing.assert_array_equal(scaled.face_flags, ref.face_flags)
+            np.testing.assert_array_equal(scaled.pairs, ref.pairs)
+
+
+@pytest.mark.parametrize("kind", ["lattice", "planar", "float", "seam"])
+def test_agrees_with_exact_oracle(device, kind):
+    rng = np.random.default_rng({"lattice": 1, "planar": 2, "float": 3, "seam": 4}[kind])
+    n_pairs = n_hits = 0
+    for _ in range(12):
+        ipos, faces, scale = random_case(rng, kind)
+        expected, bad = oracle(ipos, faces)
+        report = check_self_intersections(Mesh(ipos * scale, faces), device=device)
+        assert pair_set(report) == expected
+        assert flagged(report, DEGENERATE) == bad
+        n_pairs += len(faces) * (len(faces) - 1) // 2
+        n_hits += len(expected)
+    assert 0 < n_hits < n_pairs  # the cases mix crossing and non-crossing pairs
+
+
+def test_folded_displacement_agrees_with_oracle(device):
+    """A real fold: a bumpy sphere offset by 0.6 along its smooth normals (its valleys fold)."""
+    base = procedural.bumpy_sphere(16, 32, amplitude=0.1, frequency=6)
+    prediction = predict_folds(base, np.full(base.n_vertices, 0.6))
+    moved = base.replace(positions=prediction.displaced_positions())
+    report = check_self_intersections(moved, reference=base, device=device)
+    fractions = [[Fraction(float(x)) for x in p] for p in moved.positions]
+    den = max(f.denominator for p in fractions for f in p)  # exact integer image of the floats
+    ipos = np.array([[int(f * den) for f in p] for p in fractions], dtype=object)
+    expected, bad = oracle(ipos, moved.faces)
+    assert len(expected) > 10 and not bad
+    assert pair_set(report) == expected
+    # along a linear path the per-face predictor and the FLIPPED test are the same criterion
+    assert flagged(report, FLIPPED) == set(np.flatnonzero(prediction.folds_at(1.0)).tolist())
+
+
+def test_oracle_sanity():
+    # the oracle itself on textbook cases
+    t = [(0, 0, 0), (4, 0, 0), (0, 4, 0)]
+    assert not oracle_pair(t, [(1, 1, 0), (2, 1, 3), (1, 2, 3)])  # a vertex resting on the face
+    assert not oracle_pair(t, [(2, 2, -1), (2, 2, 1), (5, 5, 0)])  # chords meet at one point only
+    assert oracle_pair(t, [(1, 1, -1), (1, 1, 1), (3, 3, 1)])  # chord (1,1)-(2,2) inside
+    assert oracle_pair(t, [(1, 1, -1), (1, 1, 1), (5, -1, 0)])
+    assert oracle_pair(t, [(1, 1, 0), (2, 1, 0), (1, 2, 0)])  # coplanar inside
+    assert not oracle_pair(t, [(4, 0, 0), (0, 4, 0), (4, 4, 0)])  # shared edge, other side
+    assert oracle_pair(t, t)
+
+
+# ------------------------------------------------------------------------------- prediction
+def test_sphere_critical_strength_and_curvature():
+    r = 2.0
+    sphere = procedural.uv_sphere(r, 24, 48)
+    kappa = principal_curvatures(sphere)
+    np.testing.assert_allclose(kappa, 1.0 / r, rtol=0.03)
+    for d in (-0.5, -3.0):
+        p = predict_folds(sphere, np.full(sphere.n_vertices, d))
+        # tessellation tolerance: the smooth normals deviate from radial by O(h²)
+        np.testing.assert_allclose(p.critical_strength, r / abs(d), rtol=0.03)
+        assert p.largest_safe_scale == pytest.approx(r / abs(d), rel=0.03)
+        assert np.array_equal(p.folds_at(1.0), np.full(sphere.n_faces, abs(d) > r))
+        assert np.array_equal(p.curvature_folds, np.full(sphere.n_vertices, abs(d) > r))
+        np.testing.assert_allclose(p.vertex_critical_strength, r / abs(d), rtol=0.03)
+        assert (p.face_flags(1.0) != 0).sum() == (sphere.n_faces if abs(d) > r else 0)
+    p = predict_folds(sphere, np.full(sphere.n_vertices, 5.0))
+    assert np.isinf(p.largest_safe_scale) and not p.folds_at(1e6).any()
+    assert not p.curvature_folds_at(1e6).any()
+    assert p.to_json()["largest_safe_scale"] is None
+
+
+def test_critical_strength_is_the_first_root_of_the_quadratic(rng):
+    rest = rng.normal(size=(400, 3, 3))
+    offsets = rng.normal(size=(400, 3, 3))
+    crit = face_critical_strength(rest, offsets)
+    e1, e2 = rest[:, 1] - rest[:, 0], rest[:, 2] - rest[:, 0]
+    f1, f2 = offsets[:, 1] - offsets[:, 0], offsets[:, 2] - offsets[:, 0]
+    n0 = np.cross(e1, e2)
+    a = np.einsum("ij,ij->i", n0, n0)
+    b = np.einsum("ij,ij->i", np.cross(e1, f2) + np.cross(f1, e2), n0)
+    c = np.einsum("ij,ij->i", np.cross(f1, f2), n0)
+    n_real = 0
+    for k in range(len(rest)):
+        roots = np.roots([c[k], b[k], a[k]])
+        if np.all(np.isreal(roots)):
+            positive = roots.real[roots.real > 0]
+            expected = positive.min() if len(positive) else np.inf
+            assert crit[k] == pytest.approx(expected, rel=1e-9)
+            n_real += 1
+        elif b[k] < 0:  # complex pair: both real parts vanish at s = −2a/b
+            assert crit[k] == pytest.approx(-2 * a[k] / b[k], rel=1e-9)
+        else:
+            assert np.isinf(crit[k])
+    assert n_real > 200
+
+
+def test_input_validation(device):
+    sphere = procedural.uv_sphere(1.0, 4, 8)
+    with pytest.raises(InputError):
+        check_self_intersections("mesh", device=device)
+    with pytest.raises(InputError):
+        check_self_intersections(sphere, reference=procedural.plane(1.0, 2), device=device)
+    with pytest.raises(InputError):
+        check_self_intersections(sphere, device=device, pair_capacity=0)
+    with pytest.raises(InputError):
+        check_self_intersections(sphere, device="no-such-device")
+    with pytest.raises(InputError):
+        predict_folds(sphere, np.zeros(sphere.n_vertices + 1))
+    with pytest.raises(InputError):
+        predict_folds(sphere, np.full(sphere.n_vertices, np.nan))
+    with pytest.raises(InputError):
+        predict_folds(np.zeros((3, 3)), np.zeros(3))
+    with pytest.raises(InputError):
+        principal_curvatures(None)
