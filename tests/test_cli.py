@@ -167,11 +167,3 @@ def test_console_script_has_no_traceback(tmp_path):
     )
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "not found" in proc.stderr
     assert proc.stdout == ""
-
-
-def test_demo_writes_pictures(capsys, tmp_path):
-    code, out, _ = run(capsys, "demo", "--out", tmp_path / "demo", "--size", 64)
-    assert code == 0
-    for name in ("height.png", "normal.png", "normal_8bit.png"):
-        assert str(tmp_path / "demo" / name) in out
-        assert read_image(tmp_path / "demo" / name).shape[:2] == (64, 64)

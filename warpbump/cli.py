@@ -279,14 +279,35 @@ def build_parser() -> argparse.ArgumentParser:
     ck.add_argument("--show", action="store_true", help="open an interactive pyvista window")
     ck.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
 
+    rs = sub.add_parser(
+        "render",
+        help="run a scene file: bake, shade every mode, compare with the ground truth, check displacement",
+        description="Run everything a scene file (scenes/*.toml, see scenes/README.md) asks: bake the "
+        "maps (reused when up to date), render each camera view in each mode, compare the modes with "
+        "ground_truth, displace and check a mesh; writes images, maps, a contact sheet, report.json "
+        "and report.md.",
+        epilog="example:\n  warpbump render scenes/bricks.toml --out out/bricks --size 320x240",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    rs.add_argument("scene", help="scene file (.toml)")
+    rs.add_argument("--out", default=None, help="output directory (default: the scene's output.directory)")
+    rs.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: the scene's)")
+    rs.add_argument("--modes", nargs="+", default=None, help="render only these modes")
+    rs.add_argument("--size", default=None, metavar="WxH", help="override the image size")
+    rs.add_argument("--samples", type=int, default=None, help="override the samples per pixel (N×N)")
+    rs.add_argument("--bake-size", type=int, default=None, help="override the bake's texture size")
+    rs.add_argument("--force", action="store_true", help="bake again even if the maps are up to date")
+
     demo = sub.add_parser(
         "demo",
-        help="run the built-in demo (no input files needed) and say where the pictures are",
-        description="Build a procedural height field, turn it into a normal map and write both, "
-        "as a first look at warpbump.",
+        help="run the built-in showcase scene (no input files needed) and say where the pictures are",
+        description="Bake a bumpy sphere onto a plain one, render it in every shading mode (and the "
+        "ray-traced ground truth) from the front and along a turntable, and report each mode's error. "
+        "About a minute on two CPU cores; seconds on a GPU.",
     )
     demo.add_argument("--out", default="warpbump-demo", help="output directory (default ./warpbump-demo)")
-    demo.add_argument("--size", type=int, default=512, help="image size in texels (default 512)")
+    demo.add_argument("--size", default="320x240", help="image size (default 320x240)")
+    demo.add_argument("--bake-size", type=int, default=512, help="texture size of the bake (default 512)")
     demo.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
     return parser
 
@@ -472,27 +493,37 @@ def _depth_text(args: argparse.Namespace) -> str:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from . import heightfield
-    from .encoding import encode_normals
-    from .io import images
+    from importlib import resources
+
+    from .render_scene import RunOptions, run_scene
+    from .scene import load_scene
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"demo output {out} exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
+    size = _size_arg(args.size)
     start = time.perf_counter()
-    height = heightfield.demo_height_field(args.size)
-    normals = heightfield.normals_from_height(height, strength=8.0, device=args.device)
-    images.write_image(out / "height.png", height, bit_depth=16)
-    images.write_image(out / "normal.png", encode_normals(normals), bit_depth=16)
-    images.write_image(out / "normal_8bit.png", encode_normals(normals), bit_depth=8, dither=True)
-    print(
-        f"warpbump demo: {args.size}×{args.size} height field → tangent-space normal map "
-        f"in {time.perf_counter() - start:.2f} s"
-    )
-    for name in ("height.png", "normal.png", "normal_8bit.png"):
-        print(f"  {out / name}")
+    with resources.as_file(resources.files("warpbump") / "scenes" / "showcase.toml") as path:
+        scene = load_scene(path)
+    print(f"warpbump demo: the showcase scene ({scene.description}) at {size[0]}×{size[1]}")
+    options = RunOptions(out_dir=out, device=args.device, size=size, samples=1, bake_size=args.bake_size)
+    run_scene(scene, options, progress=lambda msg: print(f"  {msg}", flush=True))
+    print(f"done in {time.perf_counter() - start:.1f} s. Pictures:")
+    print(f"  {out / 'sheet_front.png'}   every shading mode side by side")
+    print(f"  {out / 'renders'}/          each mode, from the front and along an 8-frame turntable")
+    print(f"  {out / 'maps'}/             the baked normal, height and horizon maps")
+    print(f"  {out / 'report.md'}         timings and every mode's error against the ground truth")
     return 0
+
+
+def _size_arg(text: str) -> tuple[int, int]:
+    try:
+        size = tuple(int(v) for v in text.lower().split("x"))
+    except ValueError:
+        size = ()
+    if len(size) != 2 or min(size) < 1:
+        raise InputError(f"size must look like 640x480, got {text!r}")
+    return size
 
 
 def cmd_bake(args: argparse.Namespace) -> int:
@@ -750,10 +781,37 @@ class ProgressMeter:
             sys.stderr.flush()
 
 
+def cmd_render(args: argparse.Namespace) -> int:
+    from .render_scene import RunOptions, run_scene
+    from .scene import SHADING_MODES, load_scene
+
+    scene = load_scene(args.scene)
+    size = _size_arg(args.size) if args.size else None
+    if args.modes:
+        bad = [m for m in args.modes if m not in SHADING_MODES]
+        if bad:
+            raise InputError(f"unknown mode {bad[0]!r}; modes: {', '.join(SHADING_MODES)}")
+    start = time.perf_counter()
+    options = RunOptions(
+        out_dir=Path(args.out) if args.out else None,
+        device=args.device,
+        modes=tuple(args.modes) if args.modes else None,
+        size=size,
+        samples=args.samples,
+        bake_size=args.bake_size,
+        force=args.force,
+    )
+    run_scene(scene, options, progress=lambda msg: print(f"  {msg}", flush=True))
+    out = Path(args.out) if args.out else scene.output.directory
+    print(f"{scene.name}: done in {time.perf_counter() - start:.1f} s; see {out / 'report.md'}")
+    return 0
+
+
 COMMANDS = {
     "bake": cmd_bake,
     "shade": cmd_shade,
     "check": cmd_check,
+    "render": cmd_render,
     "info": cmd_info,
     "normals-from-height": cmd_normals_from_height,
     "demo": cmd_demo,

@@ -66,6 +66,7 @@ def show_diagnostics(
     show: bool = False,
     window_size: tuple[int, int] = (1024, 768),
     title: str | None = None,
+    camera: tuple | None = None,
 ) -> Path | None:
     """Draw `mesh` with per-face `flags` (IntersectionFlag bits, (F,)).
 
@@ -74,6 +75,7 @@ def show_diagnostics(
         predicted: (F,) bool faces predicted to fold (drawn as a translucent blue overlay).
         screenshot: write a PNG here (offscreen rendering).
         show: open an interactive window (needs a display).
+        camera: (position, target) of the view, Z up; default an isometric view of the mesh.
 
     Returns:
         The screenshot path, if one was written.
@@ -128,8 +130,11 @@ def show_diagnostics(
     plotter.add_legend(legend, bcolor="white", face="rectangle", loc="upper left", size=(0.34, 0.22))
     if title:
         plotter.add_text(title, position="lower_left", font_size=10, color="black")
-    plotter.camera_position = "iso"
-    plotter.reset_camera()
+    if camera is not None:
+        plotter.camera_position = [tuple(camera[0]), tuple(camera[1]), (0.0, 0.0, 1.0)]
+    else:
+        plotter.camera_position = "iso"
+        plotter.reset_camera()
     written = None
     if screenshot is not None:
         from ..io.files import atomic_output
