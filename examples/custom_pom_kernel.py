@@ -317,6 +317,7 @@ def main(argv: list[str] | None = None) -> Path:
     parser.add_argument("--elevation", type=float, default=35.0, help="camera elevation, degrees")
     parser.add_argument("--shadows", choices=("none", "hard", "soft"), default="hard")
     args = parser.parse_args(argv)
+    wp.config.quiet = True  # no start-up banner
 
     start = time.perf_counter()
     mesh, maps = make_scene(device=args.device)

@@ -215,14 +215,21 @@ def _box_charts() -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray, tuple[f
     return charts
 
 
-def _grid_faces(n: int, base: int = 0) -> np.ndarray:
+def _grid_faces(n: int, base: int = 0, flip: np.ndarray | None = None) -> np.ndarray:
     """(2n², 3) triangles of an (n+1)×(n+1) vertex grid (vertex (i, j) at base + i·(n+1) + j), each
-    quad (i, j), (i+1, j), (i+1, j+1), (i, j+1) split along its (i, j)–(i+1, j+1) diagonal like
-    `box`: counter-clockwise seen from i × j."""
+    quad a, b, c, d = (i, j), (i+1, j), (i+1, j+1), (i, j+1) split along its a–c diagonal like
+    `box`, or along b–d where the (n, n) bool `flip` says: counter-clockwise seen from i × j."""
     idx = base + np.arange((n + 1) ** 2, dtype=np.int64).reshape(n + 1, n + 1)
     a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
     c, d = idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
-    return np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    first, second = np.stack([a, b, c], 1), np.stack([a, c, d], 1)
+    if flip is not None:
+        f = flip.ravel()[:, None]
+        first, second = (
+            np.where(f, np.stack([a, b, d], 1), first),
+            np.where(f, np.stack([b, c, d], 1), second),
+        )
+    return np.concatenate([first, second])
 
 
 def _require_int(value, name: str, lo: int) -> int:
@@ -354,10 +361,12 @@ def engraved_box(
     segments: int = 256,
 ) -> Mesh:
     """The high-poly companion of ``box(size)``: the same cube, each face a `segments`×`segments`
-    grid (2·segments² triangles, split like `box`'s quads), with grooves engraved into every face.
+    grid (2·segments² triangles), with grooves engraved into every face.
 
     Engraved grid vertices are pushed inward by `depth` (< size/2) along the face normal; the walls
-    of a groove are the one-cell-wide triangles between engraved and flat vertices. The pattern is
+    of a groove are the one-cell-wide triangles between engraved and flat vertices. Quads are split
+    along the diagonal `box` uses, except where a groove outline cuts a quad's corner off: those are
+    split along the other diagonal, so diagonal outlines give straight walls. The pattern is
     the same on every face, in face-local coordinates (x, y) ∈ [−size/2, size/2]² centred on the face,
     x along the chart's u and y along its v (see `box`), grooves `width` wide (< `spacing`):
 
@@ -366,13 +375,15 @@ def engraved_box(
     * ``diamonds``: lines along both diagonals, (x ± y)/√2 = k·spacing;
     * ``rings``: concentric squares max(|x|, |y|) = k·spacing, k ≥ 1.
 
-    The engraving stays inside a flat rim so the low box bakes it cleanly: with
-    rim = max(width, 2·size/segments) and K the largest k with k·spacing + width/2 ≤ size/2 − rim,
+    The engraving stays inside a flat rim so the low box bakes it cleanly and grooves of adjacent
+    faces never meet under a cube edge: with rim = max(width, depth) + 2·size/segments and K the
+    largest k with k·spacing + width/2 ≤ size/2 − rim,
     only the grooves k = −K … K (rings: 1 … K) are cut, clipped to the square max(|x|, |y|) ≤ E,
     E = K·spacing + width/2 (the outer edge of the outermost groove, so grid lines end on a frame);
     when K = 0 (only the centre groove fits) E = size/2 − rim. No cube edge vertex, nor the row next
-    to it, moves, so the cube edges are shared and the surface is watertight. ``metadata["engraving"]``
-    records pattern, extent E and K.
+    to it, moves, so the cube edges are shared and the surface is watertight (and free of
+    self-intersections). ``metadata["engraving"]`` records the pattern, E ("extent") and K
+    ("grooves"). An `InputError` says when no groove fits.
 
     Corner normals are smooth within each face, computed from the displaced geometry (corner-angle
     weighted, like `Mesh.vertex_normals`), and hard across the cube edges like `box`'s, so on the
@@ -393,13 +404,13 @@ def engraved_box(
     if width >= spacing:
         raise InputError(f"engraved_box width must be < spacing = {spacing!r}, got {width!r}")
     half, N = size / 2, segments
-    limit = half - max(width, 2.0 * size / N)
+    limit = half - (max(width, depth) + 2.0 * size / N)  # size/2 − rim
     count = int(np.floor((limit - width / 2) / spacing)) if limit >= width / 2 else -1
     if count < (1 if pattern == "rings" else 0):
         raise InputError(
             f"engraved_box: no {pattern} groove fits inside a face with a flat rim of "
-            f"max(width, 2·size/segments) = {half - limit!r}: use a smaller width or spacing, "
-            "or more segments"
+            f"max(width, depth) + 2·size/segments = {half - limit!r}: use a smaller width, depth "
+            "or spacing, or more segments"
         )
     extent = count * spacing + width / 2 if count >= 1 else limit
 
@@ -418,9 +429,13 @@ def engraved_box(
         positions[k][engraved] -= depth * n
         uvs[k, ..., 0] = u0 + du * ((gi + N) / (2 * N))
         uvs[k, ..., 1] = v0 + dv * ((gj + N) / (2 * N))
-    normals = _grid_vertex_normals(positions)
-
-    faces = np.concatenate([_grid_faces(N, base=k * (N + 1) ** 2) for k in range(6)])
+    # split a quad along b–d where a or c is its only corner engraved (or flat), so groove
+    # outlines running diagonally become straight walls instead of staircases
+    qa, qb = engraved[:-1, :-1], engraved[1:, :-1]
+    qc, qd = engraved[1:, 1:], engraved[:-1, 1:]
+    flip = (qb == qd) & (qa != qc)
+    faces = np.concatenate([_grid_faces(N, base=k * (N + 1) ** 2, flip=flip) for k in range(6)])
+    normals = _vertex_normals(positions.reshape(-1, 3), faces)  # per chart: hard cube edges
     # weld by lattice point: only the (never engraved) cube edge vertices are shared
     span = 2 * N + 1
     key = ((lattice[..., 0] + N) * span + (lattice[..., 1] + N)) * span + (lattice[..., 2] + N)
@@ -433,7 +448,7 @@ def engraved_box(
         welded,
         rank[inverse.reshape(-1)][faces],
         uvs.reshape(-1, 2)[faces],
-        normals.reshape(-1, 3)[faces],
+        normals[faces],
         name="engraved_box",
     )
     mesh.metadata["engraving"] = {"pattern": pattern, "extent": float(extent), "grooves": count}
@@ -444,8 +459,9 @@ def _engraving_mask(x, y, pattern, width, spacing, count, extent) -> np.ndarray:
     """Which face-local points (x, y) `engraved_box` pushes in (see its docstring)."""
 
     def groove(s, lo, hi=count):  # within width/2 of k·spacing, lo ≤ |k| ≤ hi
+        s = np.abs(s)  # symmetric about the face centre, ties included
         k = np.round(s / spacing)
-        return (np.abs(s - k * spacing) < width / 2) & (np.abs(k) >= lo) & (np.abs(k) <= hi)
+        return (np.abs(s - k * spacing) < width / 2) & (k >= lo) & (k <= hi)
 
     inside = np.maximum(np.abs(x), np.abs(y)) <= extent
     if pattern == "grid":
@@ -460,44 +476,16 @@ def _engraving_mask(x, y, pattern, width, spacing, count, extent) -> np.ndarray:
     return cut & inside
 
 
-def _grid_vertex_normals(positions: np.ndarray) -> np.ndarray:
-    """Corner-angle weighted vertex normals (..., n+1, n+1, 3) of vertex grids (..., n+1, n+1, 3)
-    triangulated like `_grid_faces`."""
-    a, b = positions[..., :-1, :-1, :], positions[..., 1:, :-1, :]
-    c, d = positions[..., 1:, 1:, :], positions[..., :-1, 1:, :]
+def _vertex_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(V, 3) corner-angle weighted vertex normals, as `Mesh.vertex_normals` (without a Mesh)."""
+    p = positions[faces]
+    face_n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    face_n /= np.linalg.norm(face_n, axis=-1, keepdims=True)
     out = np.zeros_like(positions)
-
-    def unit(v):
-        length = np.linalg.norm(v, axis=-1, keepdims=True)
-        return np.divide(v, length, out=np.zeros_like(v), where=length > 0)
-
-    def angle(p, q, r):  # the angle at p of triangle p, q, r
-        cos = np.einsum("...i,...i->...", unit(q - p), unit(r - p))
-        return np.arccos(np.clip(cos, -1.0, 1.0))[..., None]
-
-    for p, q, r, slots in (
-        (
-            a,
-            b,
-            c,
-            (
-                (slice(None, -1), slice(None, -1)),
-                (slice(1, None), slice(None, -1)),
-                (slice(1, None), slice(1, None)),
-            ),
-        ),
-        (
-            a,
-            c,
-            d,
-            (
-                (slice(None, -1), slice(None, -1)),
-                (slice(1, None), slice(1, None)),
-                (slice(None, -1), slice(1, None)),
-            ),
-        ),
-    ):
-        n = unit(np.cross(q - p, r - p))
-        for corner, (si, sj) in zip(((p, q, r), (q, r, p), (r, p, q)), slots, strict=True):
-            out[..., si, sj, :] += angle(*corner) * n
-    return unit(out)
+    for k in range(3):
+        e1, e2 = p[:, (k + 1) % 3] - p[:, k], p[:, (k + 2) % 3] - p[:, k]
+        cos = np.einsum("ij,ij->i", e1, e2) / (np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1))
+        weight = np.arccos(np.clip(cos, -1.0, 1.0))[:, None] * face_n
+        for axis in range(3):
+            out[:, axis] += np.bincount(faces[:, k], weight[:, axis], minlength=len(positions))
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)

@@ -58,7 +58,8 @@ Surfaces Revisited" (MSc thesis, Univ. Copenhagen) and its reference implementat
 ``mikktspace.h``; bitangent sign as in glTF 2.0 (``bitangent = cross(normal, tangent.xyz) ·
 tangent.w``).
 
-``interpolate_frame(n0: vec3, n1: vec3, n2: vec3, t0: vec4, t1: vec4, t2: vec4, b0: float, b1: float) -> mat33``
+``interpolate_frame(n0: vec3, n1: vec3, n2: vec3, t0: vec4, t1: vec4, t2: vec4, b0: float,
+  b1: float) -> mat33``
     Per-pixel MikkTSpace frame inside a triangle: rows T, B, N with T, N the UNnormalised
     barycentric interpolations of the corner tangents (xyz, world) and normals (unit, world) and
     B = w·cross(N, T), w = sign of the interpolated tangent.w. Don't renormalise or
@@ -167,13 +168,15 @@ direction (going into the surface, z < 0).
     Hard self-shadow (1 lit, 0 shadowed) by marching ``steps`` samples from the hit (uv, z in
     world units) towards the light to the shell top (Policarpo et al. 2005; Tatarchuk 2006);
     bias SHADOW_BIAS·scale (``heightmodes.SHADOW_BIAS`` = 1e-3).
-``shadow_soft(hf: HeightField, hit_uv: vec2, hit_z: float, light: vec3, steps: int, softness: float, linear: int) -> float``
+``shadow_soft(hf: HeightField, hit_uv: vec2, hit_z: float, light: vec3, steps: int,
+  softness: float, linear: int) -> float``
     Soft self-shadow ∈ [0, 1] from the largest distance-weighted occluder height above the
     light ray (Tatarchuk 2006's approximate soft shadows).
 ``horizon_angle(horizon: array3d(float), uv: vec2, light: vec3, wrap: int) -> float``
     Horizon elevation (radians) towards the light's azimuth (texel space), hat-blended between
     the map's K azimuths 2πk/K and bilinear in uv (Sloan & Cohen 2000).
-``horizon_visibility(horizon: array3d(float), uv: vec2, light: vec3, hf_wrap: int, soft_width: float) -> float``
+``horizon_visibility(horizon: array3d(float), uv: vec2, light: vec3, hf_wrap: int,
+  soft_width: float) -> float``
     Horizon-map shadow ∈ [0, 1]: asin(light.z) against `horizon_angle`, hard (soft_width ≤ 0)
     or a smoothstep of ±soft_width radians. Max 1988, "Horizon Mapping: Shadows for
     Bump-Mapped Surfaces" (The Visual Computer 4); Sloan & Cohen 2000, "Interactive Horizon
@@ -184,7 +187,8 @@ Height → normal — `warpbump.kernels.heightfield` and `warpbump.kernels.horiz
 ``height_slope(height: array2d(float), col: int, row: int, dx: float, dy: float, wrap: int) -> vec2``
     Central-difference gradient (∂h/∂u, ∂h/∂v) at a texel (+v towards row 0; one-sided at
     clamped edges), in height units per unit of dx, dy (the texel sizes).
-``height_gradient_normal(height: array2d(float), col: int, row: int, dx: float, dy: float, strength: float, wrap: int) -> vec3``
+``height_gradient_normal(height: array2d(float), col: int, row: int, dx: float, dy: float,
+  strength: float, wrap: int) -> vec3``
     Unit tangent-space (OpenGL) normal normalize(−strength·∂h/∂u, −strength·∂h/∂v, 1).
 ``height_at(height: array2d(float), fx: float, fy: float, wrap: int) -> float``
     Bilinear height at continuous texel coordinates (centres at integers, rows down).
@@ -206,7 +210,8 @@ CONVENTIONS.md for the ray formula.
 Shading — `warpbump.kernels.shade` (the built-in renderer's own pieces). Blinn 1977, "Models of
 Light Reflection for Computer Synthesized Pictures" (SIGGRAPH 1977).
 
-``blinn_phong(n: vec3, to_eye: vec3, to_light: vec3, visibility: float, light_color: vec3, albedo: vec3, specular: float, shininess: float) -> vec3``
+``blinn_phong(n: vec3, to_eye: vec3, to_light: vec3, visibility: float, light_color: vec3,
+  albedo: vec3, specular: float, shininess: float) -> vec3``
     One light's diffuse + specular, light_color ⊙ (albedo·(n·l) + specular·max(n·h, 0)^shininess)
     · visibility, h = normalize(to_eye + to_light); zero when n·l ≤ 0 or visibility ≤ 0. Unit
     world vectors; ambient is the caller's (the renderer adds albedo ⊙ ambient).
@@ -223,10 +228,12 @@ Baking — `warpbump.kernels.bake`.
 ``RayHit`` (struct)
     ``found``, ``rays`` (queries spent), ``t`` (distance, or signed distance along the normal
     for `search_along_normal`), ``face``, ``u``, ``v`` (Warp barycentrics).
-``closest_accepted_hit(mesh: uint64, origin: vec3, direction: vec3, max_t: float, ref_normal: vec3, reject_back: int) -> RayHit``
+``closest_accepted_hit(mesh: uint64, origin: vec3, direction: vec3, max_t: float, ref_normal: vec3,
+  reject_back: int) -> RayHit``
     Closest hit along a unit direction within [0, max_t) (world units), optionally skipping
     faces that face away from ref_normal.
-``search_along_normal(mesh: uint64, p: vec3, n: vec3, front: float, rear: float, policy: int, reject_back: int) -> RayHit``
+``search_along_normal(mesh: uint64, p: vec3, n: vec3, front: float, rear: float, policy: int,
+  reject_back: int) -> RayHit``
     The baker's high-mesh search around p along unit n within [−rear, +front] (world units);
     policy 0 nearest hit, 1 outermost (first hit from p + front·n inwards).
 ``perpendicular(n: vec3) -> vec3``
@@ -285,61 +292,53 @@ from .sampling import (
 from .shade import Light, Surface, blinn_phong
 
 __all__ = [
-    # frames
-    "interpolate_frame",
-    "tangent_to_world",
-    "world_to_tangent",
-    # encoding
+    "CameraParams",
+    "HeightField",
+    "HeightHit",
+    "Light",
+    "MipTexture",
+    "RayHit",
+    "Surface",
+    "blinn_phong",
+    "camera_ray",
+    "closest_accepted_hit",
     "decode_normal",
     "encode_normal",
     "flip_green",
-    # sampling
-    "MipTexture",
+    "height_at",
+    "height_gradient_normal",
+    "height_slope",
+    "horizon_angle",
+    "horizon_visibility",
+    "interpolate_frame",
+    "layer_count",
     "lod_from_footprint",
+    "parallax_limited_uv",
+    "parallax_uv",
+    "perpendicular",
+    "plane_hit",
+    "pom_search",
+    "raycast_search",
+    "raycast_step_count",
+    "relief_search",
     "sample_bilinear",
     "sample_bilinear_vec3",
     "sample_grad",
     "sample_level",
     "sample_nearest",
     "sample_trilinear",
-    "texel_fetch",
-    "toksvig_exponent",
-    "uv_to_texel",
-    "vmf_roughness",
-    "wrap_or_clamp",
-    # height-field modes
-    "HeightField",
-    "HeightHit",
-    "horizon_angle",
-    "horizon_visibility",
-    "layer_count",
-    "parallax_limited_uv",
-    "parallax_uv",
-    "pom_search",
-    "raycast_search",
-    "raycast_step_count",
-    "relief_search",
+    "search_along_normal",
     "shadow_hard",
     "shadow_soft",
     "shell_bounds",
     "steep_parallax_search",
     "surface_z",
+    "tangent_to_world",
+    "texel_fetch",
+    "toksvig_exponent",
+    "uv_to_texel",
+    "vmf_roughness",
+    "world_to_tangent",
     "world_to_uvz",
-    # height → normal
-    "height_at",
-    "height_gradient_normal",
-    "height_slope",
-    # camera
-    "CameraParams",
-    "camera_ray",
-    "plane_hit",
-    # shading
-    "Light",
-    "Surface",
-    "blinn_phong",
-    # baking
-    "RayHit",
-    "closest_accepted_hit",
-    "perpendicular",
-    "search_along_normal",
+    "wrap_or_clamp",
 ]

@@ -33,6 +33,8 @@ class CameraParams:
 
 @wp.struct
 class Ray:
+    """A ray: world-space origin and unit direction."""
+
     origin: wp.vec3
     direction: wp.vec3  # unit
 

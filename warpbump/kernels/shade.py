@@ -60,6 +60,8 @@ class Light:
 
 @wp.struct
 class ShadeParams:
+    """Every renderer setting a kernel reads (filled from `warpbump.shade.ShadeConfig`)."""
+
     mode: int
     samples: int  # n of the n×n sub-pixel grid
     steps_min: int  # steep / POM layers at normal incidence
@@ -116,6 +118,7 @@ def blinn_phong(
 
 @wp.func
 def light_direction(light: Light, p: wp.vec3) -> wp.vec3:
+    """Unit world vector from point p towards the light."""
     if light.kind == 1:
         return wp.normalize(light.vector - p)
     return wp.normalize(light.vector)
@@ -123,6 +126,7 @@ def light_direction(light: Light, p: wp.vec3) -> wp.vec3:
 
 @wp.func
 def uvz_to_world(pu: wp.vec3, pv: wp.vec3, n: wp.vec3, d: wp.vec3) -> wp.vec3:
+    """Inverse of `heightmodes.world_to_uvz`: (u, v, z) components back to a world vector."""
     return pu * d[0] + pv * d[1] + n * d[2]
 
 
