@@ -268,7 +268,7 @@ def rounded_box(size: float = 1.0, radius: float = 0.1, segments: int = 4) -> Me
     m = -(-segments // 2)  # steps per half quarter circle
     phi = np.arange(m + 1) * (np.pi / 4) / m
     tan = np.tan(phi)
-    tan[0], tan[-1] = 0.0, 1.0  # exact: the 45° samples must agree between charts
+    tan[0], tan[-1] = 0.0, 1.0  # exact ends (np.tan(π/4) rounds below 1)
     # per-axis samples, from −size/2 to +size/2: inner-box coordinate c, gnomonic offset w, arc length
     c = np.concatenate([np.full(m + 1, -inner), np.full(m + 1, inner)])
     w = np.concatenate([-tan[::-1], tan])
@@ -295,7 +295,9 @@ def rounded_box(size: float = 1.0, radius: float = 0.1, segments: int = 4) -> Me
         d = w[sample]
         length = np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] + d[..., 2] * d[..., 2])
         unit = d / length[..., None]
-        positions.append((c[sample] + radius * unit).reshape(-1, 3))
+        pos = c[sample] + radius * unit
+        pos = np.where(np.abs(unit) == 1.0, unit * (size / 2), pos)  # flat faces exactly at ±size/2
+        positions.append(pos.reshape(-1, 3))
         normals.append(unit.reshape(-1, 3))
         uvs.append(np.stack([u0 + du * along[gi], v0 + dv * along[gj]], axis=-1).reshape(-1, 2))
     nv = (last + 1) ** 2
