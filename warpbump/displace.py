@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mesh import Mesh, weld_positions
+from .mesh import Mesh, angle_weighted_corner_terms, weld_positions
 from .microsurface import bilinear
 from .types import InputError
 
@@ -311,34 +311,10 @@ def _group_normals(mesh: Mesh, labels: np.ndarray) -> np.ndarray:
 
 
 def _angle_weighted_corners(mesh: Mesh) -> np.ndarray:
-    """(F, 3, 3) corner angle × unit face normal (zero for degenerate faces): the terms of
-    `Mesh.vertex_normals`, computed in one pass (angle = atan2(|e1 × e2|, e1 · e2))."""
-    p = mesh.positions[mesh.faces]
-    e_next = np.roll(p, -1, axis=1) - p  # corner k → k+1
-    e_prev = np.roll(p, 1, axis=1) - p  # corner k → k−1
-    cross = _cross(e_next, e_prev)
-    angle = np.arctan2(np.linalg.norm(cross, axis=-1), np.einsum("fkc,fkc->fk", e_next, e_prev))
-    face = cross[:, 0]
-    length = np.linalg.norm(face, axis=-1, keepdims=True)
-    face = np.divide(face, length, out=np.zeros_like(face), where=length > 0)
-    return angle[..., None] * face[:, None, :]
+    """(F, 3, 3) corner angle × unit face normal (the terms of `Mesh.vertex_normals`)."""
+    return angle_weighted_corner_terms(mesh.positions, mesh.faces)
 
 
 def _vertex_normals(mesh: Mesh) -> np.ndarray:
-    """(V, 3) angle-weighted smooth normals per welded position (as `Mesh.vertex_normals`)."""
-    w = _angle_weighted_corners(mesh).reshape(-1, 3)
-    v = mesh.faces.reshape(-1)
-    sums = np.stack([np.bincount(v, weights=w[:, c], minlength=mesh.n_vertices) for c in range(3)], 1)
-    length = np.linalg.norm(sums, axis=1, keepdims=True)
-    return np.divide(sums, length, out=np.zeros_like(sums), where=length > 0)
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product along the last axis (faster than np.cross for large arrays)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
-    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
-    out[..., 0] = ay * bz - az * by
-    out[..., 1] = az * bx - ax * bz
-    out[..., 2] = ax * by - ay * bx
-    return out
+    """(V, 3) angle-weighted smooth normals per welded position (`Mesh.vertex_normals`)."""
+    return mesh.vertex_normals()

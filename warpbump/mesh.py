@@ -152,11 +152,8 @@ class Mesh:
 
     def vertex_normals(self) -> np.ndarray:
         """(V, 3) smooth normals: face normals summed per vertex weighted by the corner angle
-        (Thürmer & Wüthrich 1998), normalised. Vertices of degenerate faces only get zero weight."""
-        weights = self.corner_angles()[..., None] * self.face_normals()[:, None, :]
-        normals = np.zeros_like(self.positions)
-        np.add.at(normals, self.faces.reshape(-1), weights.reshape(-1, 3))
-        return _normalize(normals)
+        (Thürmer & Wüthrich 1998), normalised (`angle_weighted_normals`)."""
+        return angle_weighted_normals(self.positions, self.faces)
 
     def smooth_corner_normals(self) -> np.ndarray:
         """(F, 3, 3) per-corner copy of `vertex_normals` (the 'averaged' normal bakers cast along)."""
@@ -206,6 +203,28 @@ class MeshDiagnostics:
     zero_uv_area_faces: np.ndarray
     mirrored_uv_faces: np.ndarray
     unused_vertices: int
+
+
+def angle_weighted_corner_terms(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F, 3, 3) corner angle × unit face normal of every face corner (zero for degenerate
+    faces): the terms angle-weighted vertex normals sum (angle = atan2(|e1 × e2|, e1 · e2), which
+    stays accurate for needle-thin corners where arccos does not)."""
+    p = np.asarray(positions, dtype=np.float64)[faces]
+    e_next = np.roll(p, -1, axis=1) - p  # corner k → k+1
+    e_prev = np.roll(p, 1, axis=1) - p  # corner k → k−1
+    cross = np.cross(e_next, e_prev)
+    angle = np.arctan2(np.linalg.norm(cross, axis=-1), np.einsum("fkc,fkc->fk", e_next, e_prev))
+    return angle[..., None] * _normalize(cross[:, 0])[:, None, :]
+
+
+def angle_weighted_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(V, 3) unit vertex normals: corner-angle-weighted sums of the face normals (zero for a
+    vertex used only by degenerate faces)."""
+    w = angle_weighted_corner_terms(positions, faces).reshape(-1, 3)
+    v = np.asarray(faces).reshape(-1)
+    n = len(positions)
+    sums = np.stack([np.bincount(v, weights=w[:, c], minlength=n) for c in range(3)], axis=1)
+    return _normalize(sums)
 
 
 def weld_positions(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

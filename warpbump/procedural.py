@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mesh import Mesh
+from .mesh import Mesh, angle_weighted_normals
 from .types import InputError
 
 
@@ -437,7 +437,7 @@ def engraved_box(
     qc, qd = engraved[1:, 1:], engraved[:-1, 1:]
     flip = (qb == qd) & (qa != qc)
     faces = np.concatenate([_grid_faces(N, base=k * (N + 1) ** 2, flip=flip) for k in range(6)])
-    normals = _vertex_normals(positions.reshape(-1, 3), faces)  # per chart: hard cube edges
+    normals = angle_weighted_normals(positions.reshape(-1, 3), faces)  # per chart: hard cube edges
     # weld by lattice point: only the (never engraved) cube edge vertices are shared
     span = 2 * N + 1
     key = ((lattice[..., 0] + N) * span + (lattice[..., 1] + N)) * span + (lattice[..., 2] + N)
@@ -476,18 +476,3 @@ def _engraving_mask(x, y, pattern, width, spacing, count, extent) -> np.ndarray:
     else:  # rings
         cut = groove(np.maximum(np.abs(x), np.abs(y)), 1)
     return cut & inside
-
-
-def _vertex_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(V, 3) corner-angle weighted vertex normals, as `Mesh.vertex_normals` (without a Mesh)."""
-    p = positions[faces]
-    face_n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    face_n /= np.linalg.norm(face_n, axis=-1, keepdims=True)
-    out = np.zeros_like(positions)
-    for k in range(3):
-        e1, e2 = p[:, (k + 1) % 3] - p[:, k], p[:, (k + 2) % 3] - p[:, k]
-        cos = np.einsum("ij,ij->i", e1, e2) / (np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1))
-        weight = np.arccos(np.clip(cos, -1.0, 1.0))[:, None] * face_n
-        for axis in range(3):
-            out[:, axis] += np.bincount(faces[:, k], weight[:, axis], minlength=len(positions))
-    return out / np.linalg.norm(out, axis=-1, keepdims=True)
