@@ -75,8 +75,15 @@ def displaced_micro_mesh(
     base.require_uvs()
     rows, cols = h.shape
     dense = tessellate(base, texel_density=(cols * subdivision, rows * subdivision), max_levels=24)
-    result = displace(dense, h.astype(np.float32), scale=scale, mid_level=mid_level, wrap=wrap,
-                      keep_hard_edges=False, device=device)
+    result = displace(
+        dense,
+        h.astype(np.float32),
+        scale=scale,
+        mid_level=mid_level,
+        wrap=wrap,
+        keep_hard_edges=False,
+        device=device,
+    )
     micro = result.mesh
     micro.name = f"{base.name}_displaced"
     return micro
