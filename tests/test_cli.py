@@ -134,6 +134,22 @@ def test_bake_writes_every_map(capsys, tmp_path, meshes):
         (["normals-from-height", "--demo", "--out", "{tmp}/no/such/dir/n.png"], ["does not exist"]),
         (["normals-from-height", "--demo", "--out", "{tmp}/n.jpg"], ["unsupported"]),
         (["normals-from-height", "--demo", "--out", "{tmp}/n.png", "--strength", "nan"], ["strength"]),
+        (["bake", "--high", "{high}", "--low", "{low}", "--out", "{out}", "--size", "-1"], ["at least 1"]),
+        (["bake", "--high", "{high}", "--low", "{low}", "--out", "{out}", "--height-px", "0"], ["height"]),
+        (
+            ["bake", "--high", "{high}", "--low", "{low}", "--out", "{out}", "--padding", "none"],
+            ["--padding"],
+        ),
+        (
+            ["bake", "--high", "{high}", "--low", "{low}", "--out", "{out}", "--samples", "3"],
+            ["invalid choice"],
+        ),
+        (["check", "{box}", "--report", "/proc/warpbump-r.json"], ["cannot write"]),
+        (["check", "{box}", "--mid-level", "0.5"], ["needs --height"]),
+        (["check", "{box}", "--report", "{tmp}/r.json", "--save-mesh", "{tmp}/m.xyz"], ["unsupported"]),
+        (["render", "scenes/bricks.toml", "--out", "/proc/warpbump-r"], ["cannot create"]),
+        (["render", "scenes/bricks.toml", "--out", "{out}", "--samples", "0"], ["--samples"]),
+        (["render", "scenes/bricks.toml", "--out", "{out}", "--device", "cuda:7"], ["device"]),
     ],
 )
 def test_bad_input_one_line_exit_2_nothing_written(capsys, tmp_path, meshes, argv, needles):

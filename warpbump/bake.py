@@ -26,7 +26,7 @@ import numpy as np
 import warp as wp
 
 from . import _warp
-from .atlas import Dilation, UVRasterizer, ensure_uvs
+from .atlas import Dilation, UVRasterizer, _check_size, ensure_uvs
 from .kernels import bake as bake_kernels
 from .mesh import Mesh
 from .tangents import compute_tangents
@@ -136,6 +136,9 @@ def bake(
             topology, or an image too large for the device's memory.
     """
     config = config or BakeConfig()
+    if config.height is not None and config.height < 1:
+        raise InputError(f"bake height must be at least 1 texel, got {config.height}")
+    _check_size(config.size, config.height or config.size, config.samples)
     t_start = time.perf_counter()
     low, atlas_info = ensure_uvs(low, auto_uv=config.auto_uv, resolution=config.size)
     width, height = config.size, config.height or config.size

@@ -21,12 +21,35 @@ linear (never sRGB), rgb = n/2 + 1/2, OpenGL green (+Y up) unless --green dx.
 Run 'warpbump COMMAND --help' for the options of a command."""
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Wraps description paragraphs to the terminal but keeps indented lines (examples) as written."""
+
+    def _fill_text(self, text, width, indent):
+        import textwrap
+
+        out = []
+        for block in text.split("\n"):
+            if block.startswith("  ") or not block.strip():
+                out.append(indent + block)
+            else:
+                out.append(textwrap.fill(block, width, initial_indent=indent, subsequent_indent=indent))
+        return "\n".join(out)
+
+
+class OneLineErrorParser(argparse.ArgumentParser):
+    """argparse, but a usage mistake is one line on stderr (and exit code 2), like every other
+    user error of warpbump."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineErrorParser(
         prog="warpbump",
         description="Surface detail for real-time graphics on NVIDIA Warp: bake, shade, displace.",
         epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     from . import __version__
 
@@ -61,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="examples:\n  warpbump normals-from-height height.png --out normal.png --strength 4\n"
         "  warpbump normals-from-height disp.exr --out n.png --units world --texel-size 0.001\n"
         "  warpbump normals-from-height --demo --out demo_normal.png",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     nfh.add_argument("height", nargs="?", help="height map (.png 8/16-bit or .exr)")
     nfh.add_argument("--demo", action="store_true", help="use the built-in procedural height field")
@@ -105,7 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
         "and statistic.",
         epilog="example:\n"
         "  warpbump bake --high sculpt.obj --low game.obj --out maps --size 2048 --samples 2",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     bk.add_argument("--high", required=True, help="high-poly mesh (source of detail)")
     bk.add_argument("--low", required=True, help="low-poly mesh with UVs (target)")
@@ -191,7 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="modes: " + ", ".join(m.value for m in _shading_modes()) + "\n"
         "example:\n  warpbump shade low.obj --maps maps --mode pom --camera 0,-2,1.5 --light 0.5,-0.3,1 "
         "--out pom.png",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     sh.add_argument("mesh", help="the low mesh (with UVs) the maps belong to")
     sh.add_argument("--maps", required=True, help="directory of maps, as written by 'warpbump bake'")
@@ -254,14 +277,14 @@ def build_parser() -> argparse.ArgumentParser:
         "from curvature before the check. Exit code 0: clean, 1: intersections found, 2: bad input.",
         epilog="example:\n  warpbump check rock.obj --height rock_h.png --scale 0.05 --subdivide 3 "
         "--report r.json --screenshot r.png",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     ck.add_argument("mesh", help="mesh file (.obj .ply .stl .glb .gltf)")
     ck.add_argument("--height", default=None, help="height map to displace by (.png or .exr)")
     ck.add_argument(
         "--scale", type=float, default=None, help="displacement scale in mesh units (with --height)"
     )
-    ck.add_argument("--mid-level", type=float, default=0.0, help="height that does not move (default 0)")
+    ck.add_argument("--mid-level", type=float, default=None, help="height that does not move (default 0)")
     group = ck.add_mutually_exclusive_group()
     group.add_argument(
         "--subdivide", type=int, default=None, metavar="L", help="uniform 1→4 subdivision levels"
@@ -287,7 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
         "ground_truth, displace and check a mesh; writes images, maps, a contact sheet, report.json "
         "and report.md.",
         epilog="example:\n  warpbump render scenes/bricks.toml --out out/bricks --size 320x240",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     rs.add_argument("scene", help="scene file (.toml)")
     rs.add_argument("--out", default=None, help="output directory (default: the scene's output.directory)")
@@ -531,9 +554,9 @@ def cmd_bake(args: argparse.Namespace) -> int:
     from .io.maps import save_maps
     from .io.meshes import load_mesh
 
-    padding = (
-        None if str(args.padding).lower() in ("full", "none", "inf") else _int_arg("--padding", args.padding)
-    )
+    padding = None if str(args.padding).lower() == "full" else _int_arg("--padding", args.padding)
+    if not str(args.out).strip():
+        raise InputError("--out must name a directory")
     config = BakeConfig(
         size=args.size,
         height=args.height_px,
@@ -576,13 +599,33 @@ def cmd_check(args: argparse.Namespace) -> int:
 
     from .intersect import check_self_intersections, predict_folds
     from .io.files import atomic_output, check_output_dir
-    from .io.meshes import load_mesh, save_mesh
+    from .io.meshes import MESH_EXTENSIONS, load_mesh, save_mesh
 
     for path in (args.report, args.screenshot, args.save_mesh):
         if path:
             check_output_dir(path)
-    if args.height is None and (args.scale is not None or args.subdivide or args.edge_length):
-        raise InputError("--scale, --subdivide and --edge-length need --height")
+    if args.save_mesh and Path(args.save_mesh).suffix.lower() not in MESH_EXTENSIONS:
+        raise InputError(
+            f"--save-mesh: unsupported mesh format {Path(args.save_mesh).suffix or '(none)'}; "
+            f"use one of {', '.join(MESH_EXTENSIONS)}"
+        )
+    given = [
+        a
+        for a, v in (
+            ("--scale", args.scale),
+            ("--mid-level", args.mid_level),
+            ("--subdivide", args.subdivide),
+            ("--edge-length", args.edge_length),
+        )
+        if v is not None
+    ]
+    if args.height is None and given:
+        raise InputError(f"{given[0]} needs --height")
+    if args.edge_length is not None and not (math.isfinite(args.edge_length) and args.edge_length > 0):
+        raise InputError(f"--edge-length must be > 0 mesh units, got {args.edge_length}")
+    if args.subdivide is not None and args.subdivide < 0:
+        raise InputError(f"--subdivide must be ≥ 0 levels, got {args.subdivide}")
+    mid_level = 0.0 if args.mid_level is None else args.mid_level
     if args.height is not None and (args.scale is None or not math.isfinite(args.scale)):
         raise InputError("--height needs --scale (mesh units)")
     start = time.perf_counter()
@@ -597,9 +640,9 @@ def cmd_check(args: argparse.Namespace) -> int:
         height = images.read_image(args.height)
         if height.ndim == 3:
             height = height[..., 0]
-        if args.subdivide or args.edge_length:
-            mesh = tessellate(mesh, levels=args.subdivide, edge_length=args.edge_length)
-        result = displace(mesh, height, scale=args.scale, mid_level=args.mid_level)
+        if args.subdivide or args.edge_length is not None:
+            mesh = tessellate(mesh, levels=args.subdivide or None, edge_length=args.edge_length)
+        result = displace(mesh, height, scale=args.scale, mid_level=mid_level)
         reference = result.base
         prediction = predict_folds(result.base, result.displacement)
         mesh = result.mesh
@@ -707,7 +750,7 @@ def cmd_shade(args: argparse.Namespace) -> int:
         up=_vec3_arg("--up", args.up),
         fov=args.fov,
         orthographic=args.ortho is not None,
-        ortho_height=args.ortho or 2.0,
+        ortho_height=args.ortho if args.ortho is not None else 2.0,
         width=width,
         height=height,
         samples=args.samples,
@@ -782,11 +825,19 @@ class ProgressMeter:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
+    from . import _warp
     from .render_scene import RunOptions, run_scene
     from .scene import SHADING_MODES, load_scene
 
     scene = load_scene(args.scene)
     size = _size_arg(args.size) if args.size else None
+    for name, value in (("--samples", args.samples), ("--bake-size", args.bake_size)):
+        if value is not None and value < 1:
+            raise InputError(f"{name} must be ≥ 1, got {value}")
+    if args.bake_size is not None and scene.bake is None:
+        raise InputError(f"--bake-size: scene {scene.name!r} has no [bake]")
+    if args.device:
+        _warp.resolve_device(args.device)
     if args.modes:
         bad = [m for m in args.modes if m not in SHADING_MODES]
         if bad:
@@ -820,7 +871,10 @@ COMMANDS = {
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as stop:  # --help, --version, or a usage error (already printed, one line)
+        return int(stop.code or 0)
     if args.command is None:
         parser.print_help()
         return 2

@@ -43,13 +43,28 @@ class RunOptions:
 
 def run_scene(scene: Scene, options: RunOptions | None = None, progress: Progress | None = None) -> dict:
     """Run `scene`; returns the report (also written as report.json). See the module docstring."""
-    from .io.files import staged_directory  # noqa: F401  (import check: io is available)
-    from .shade import Light, Renderer
-
     options = options or RunOptions()
     say = progress or (lambda _msg: None)
     out = Path(options.out_dir) if options.out_dir else scene.output.directory
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"output {out} exists and is not a directory")
+    created = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot create output directory {out}: {exc.strerror or exc}") from exc
+    try:
+        return _run(scene, options, say, out)
+    except BaseException:
+        # a run that fails before writing anything leaves no empty directory behind
+        if created and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()
+        raise
+
+
+def _run(scene: Scene, options: RunOptions, say: Progress, out: Path) -> dict:
+    from .shade import Light, Renderer
+
     timings: dict[str, float] = {}
     report: dict = {
         "scene": scene.name,

@@ -73,6 +73,9 @@ HEIGHT_MODES = (
 )
 
 
+MAX_IMAGE_SIDE = 16384
+
+
 @dataclass(frozen=True)
 class Camera:
     """A look-at camera.
@@ -108,6 +111,13 @@ class Camera:
         up = np.cross(right, forward)
         if self.width < 1 or self.height < 1 or self.samples < 1:
             raise InputError("camera width, height and samples must be ≥ 1")
+        if self.width > MAX_IMAGE_SIDE or self.height > MAX_IMAGE_SIDE or self.samples > 16:
+            raise InputError(
+                f"images are limited to {MAX_IMAGE_SIDE}×{MAX_IMAGE_SIDE} pixels and 16×16 samples "
+                f"per pixel, got {self.width}×{self.height} × {self.samples}²"
+            )
+        if self.orthographic and not (math.isfinite(self.ortho_height) and self.ortho_height > 0):
+            raise InputError(f"orthographic film height must be > 0 mesh units, got {self.ortho_height}")
         if not self.orthographic and not 0 < self.fov < 180:
             raise InputError(f"field of view must be in (0, 180) degrees, got {self.fov}")
         p = camera_kernels.CameraParams()

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -95,6 +96,19 @@ def _json_default(value):
 
 
 def load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None = None):
+    """Read a bake's output directory back as `warpbump.shade.SurfaceMaps` (see `_load_maps`);
+    anything malformed in it is an `InputError` naming the directory."""
+    from ..types import InputError
+
+    try:
+        return _load_maps(maps_dir, albedo=albedo)
+    except InputError:
+        raise
+    except (ValueError, KeyError, TypeError, AttributeError, IndexError) as exc:
+        raise InputError(f"maps directory {maps_dir} is malformed: {' '.join(str(exc).split())}") from exc
+
+
+def _load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None = None):
     """Read a bake's output directory back as `warpbump.shade.SurfaceMaps`.
 
     Uses ``height.exr`` (mesh units; normalised with its own range) or ``height_normalized.png``
@@ -119,6 +133,8 @@ def load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None =
             info = json.loads((d / "bake.json").read_text())
         except (OSError, ValueError) as exc:
             raise InputError(f"cannot read {d / 'bake.json'}: {exc}") from exc
+        if not isinstance(info, dict):
+            raise InputError(f"{d / 'bake.json'} is not a JSON object")
     green = info.get("green", "gl")
     if (d / "height.exr").exists():
         h = read_image(d / "height.exr")
@@ -140,14 +156,25 @@ def load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None =
         return decode_normals(read_image(path)[..., :3], green=green_convention) if path.exists() else None
 
     horizon = None
-    blocks = sorted(d.glob("horizon_*.exr"), key=lambda p: int(p.stem.split("_")[1]))
+    # horizon_<first>_<last>.exr blocks as save_maps writes them; other files are not ours
+    named = [(p, re.fullmatch(r"horizon_(\d+)_(\d+)", p.stem)) for p in d.glob("horizon_*.exr")]
+    blocks = sorted(((int(m[1]), int(m[2]), p) for p, m in named if m), key=lambda b: b[0])
     if blocks:
-        parts = []
-        for p in blocks:
-            first, last = (int(v) for v in p.stem.split("_")[1:3])
+        parts, expected = [], 0
+        for first, last, p in blocks:
+            if first != expected or last < first:
+                raise InputError(
+                    f"{d}: horizon blocks do not follow on from each other at {p.name} "
+                    f"(expected one starting at direction {expected})"
+                )
             img = read_image(p)
             img = img[..., None] if img.ndim == 2 else img
+            if img.shape[-1] < last - first + 1:
+                raise InputError(f"{p} holds {img.shape[-1]} directions, its name says {last - first + 1}")
             parts.append(img[..., : last - first + 1])
+            expected = last + 1
+        if any(part.shape[:2] != parts[0].shape[:2] for part in parts):
+            raise InputError(f"{d}: horizon maps of different sizes")
         horizon = np.concatenate(parts, axis=-1).astype(np.float32)
     color = None
     if albedo is not None:
