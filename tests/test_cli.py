@@ -150,6 +150,16 @@ def test_bake_writes_every_map(capsys, tmp_path, meshes):
         (["render", "scenes/bricks.toml", "--out", "/proc/warpbump-r"], ["cannot create"]),
         (["render", "scenes/bricks.toml", "--out", "{out}", "--samples", "0"], ["--samples"]),
         (["render", "scenes/bricks.toml", "--out", "{out}", "--device", "cuda:7"], ["device"]),
+        (["bake", "--high", "{high}", "--low", "{low}", "--out", "{out}", "--dither"], ["8-bit"]),
+        (
+            ["bake", "--high", "{high}", "--low", "{low}", "--out", "{out}", "--horizon-distance", "4"],
+            ["horizon"],
+        ),
+        (["normals-from-height", "--demo", "--out", "{tmp}/n.exr", "--bit-depth", "8"], ["PNG output only"]),
+        (
+            ["shade", "{low}", "--maps", "{tmp}", "--out", "{tmp}/s.png", "--ortho", "2", "--fov", "30"],
+            ["--fov"],
+        ),
     ],
 )
 def test_bad_input_one_line_exit_2_nothing_written(capsys, tmp_path, meshes, argv, needles):

@@ -197,8 +197,8 @@ def build_parser() -> argparse.ArgumentParser:
     bk.add_argument(
         "--horizon-distance",
         type=int,
-        default=32,
-        help="how far the horizon map looks, in texels (default 32)",
+        default=None,
+        help="how far the horizon map looks, in texels (default 32; with --maps ... horizon)",
     )
     bk.add_argument("--auto-uv", action="store_true", help="unwrap a low mesh without UVs with xatlas")
     _add_normal_map_output_options(bk)
@@ -236,7 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--target", default=None, metavar="X,Y,Z", help="look-at point (default: the mesh's centre)"
     )
     sh.add_argument("--up", default="0,0,1", metavar="X,Y,Z", help="up direction (default 0,0,1)")
-    sh.add_argument("--fov", type=float, default=40.0, help="vertical field of view, degrees (default 40)")
+    sh.add_argument("--fov", type=float, default=None, help="vertical field of view, degrees (default 40)")
     sh.add_argument(
         "--ortho",
         type=float,
@@ -466,6 +466,7 @@ def cmd_normals_from_height(args: argparse.Namespace) -> int:
 
     if args.demo == bool(args.height):
         raise InputError("give either a height map file or --demo")
+    _check_png_options(args, args.out)
     if args.demo:
         height = heightfield.demo_height_field(512)
         source = "built-in demo height field"
@@ -557,6 +558,9 @@ def cmd_bake(args: argparse.Namespace) -> int:
     padding = None if str(args.padding).lower() == "full" else _int_arg("--padding", args.padding)
     if not str(args.out).strip():
         raise InputError("--out must name a directory")
+    _check_png_options(args, None)
+    if args.horizon_distance is not None and "horizon" not in (args.maps or ()):
+        raise InputError("--horizon-distance applies to the horizon map: add --maps ... horizon")
     config = BakeConfig(
         size=args.size,
         height=args.height_px,
@@ -572,7 +576,7 @@ def cmd_bake(args: argparse.Namespace) -> int:
         green=GreenConvention(args.green),
         auto_uv=args.auto_uv,
         device=args.device,
-        horizon_distance=args.horizon_distance,
+        horizon_distance=32 if args.horizon_distance is None else args.horizon_distance,
     )
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -720,6 +724,8 @@ def cmd_shade(args: argparse.Namespace) -> int:
     from .shade import Camera, Light, ShadeConfig, ShadingMode, shade
 
     out = Path(args.out)
+    if args.ortho is not None and args.fov is not None:
+        raise InputError("--fov is for perspective cameras; --ortho sets the film height instead")
     if out.suffix.lower() not in (".png", ".exr"):
         raise InputError(f"unsupported image format {out.suffix or '(none)'} for {out}; use .png or .exr")
     check_output_dir(out)
@@ -748,7 +754,7 @@ def cmd_shade(args: argparse.Namespace) -> int:
         position=eye,
         target=target,
         up=_vec3_arg("--up", args.up),
-        fov=args.fov,
+        fov=40.0 if args.fov is None else args.fov,
         orthographic=args.ortho is not None,
         ortho_height=args.ortho if args.ortho is not None else 2.0,
         width=width,
@@ -785,6 +791,15 @@ def cmd_shade(args: argparse.Namespace) -> int:
         f"on {image.info['device']} ({image.info['device_name']})"
     )
     return 0
+
+
+def _check_png_options(args: argparse.Namespace, out: str | None) -> None:
+    """--dither makes sense for 8-bit PNG only, --bit-depth for PNG only: refuse the rest
+    instead of ignoring it."""
+    if out is not None and not str(out).lower().endswith(".png") and args.bit_depth != 16:
+        raise InputError("--bit-depth applies to PNG output only")
+    if args.dither and args.bit_depth != 8:
+        raise InputError("--dither applies to 8-bit PNG output (add --bit-depth 8)")
 
 
 def _int_arg(name: str, text: str) -> int:
