@@ -14,6 +14,8 @@ direction is shadowed when θ_L < horizon.
 
 import warp as wp
 
+from .sampling import bilinear_taps_at
+
 wp.set_module_options({"enable_backward": False})
 
 
@@ -21,29 +23,10 @@ wp.set_module_options({"enable_backward": False})
 def height_at(height: wp.array2d(dtype=float), fx: float, fy: float, wrap: int) -> float:
     """Bilinear height at continuous texel coordinates (fx, fy) (texel centres at integers,
     rows down), wrapping or clamping outside the image."""
-    rows = height.shape[0]
-    cols = height.shape[1]
-    x0f = wp.floor(fx)
-    y0f = wp.floor(fy)
-    tx = fx - x0f
-    ty = fy - y0f
-    x0 = int(x0f)
-    y0 = int(y0f)
-    x1 = x0 + 1
-    y1 = y0 + 1
-    if wrap != 0:
-        x0 = ((x0 % cols) + cols) % cols
-        x1 = ((x1 % cols) + cols) % cols
-        y0 = ((y0 % rows) + rows) % rows
-        y1 = ((y1 % rows) + rows) % rows
-    else:
-        x0 = wp.clamp(x0, 0, cols - 1)
-        x1 = wp.clamp(x1, 0, cols - 1)
-        y0 = wp.clamp(y0, 0, rows - 1)
-        y1 = wp.clamp(y1, 0, rows - 1)
-    top = height[y0, x0] * (1.0 - tx) + height[y0, x1] * tx
-    bottom = height[y1, x0] * (1.0 - tx) + height[y1, x1] * tx
-    return top * (1.0 - ty) + bottom * ty
+    t = bilinear_taps_at(fx, fy, height.shape[1], height.shape[0], wrap)
+    top = height[t.y0, t.x0] * (1.0 - t.tx) + height[t.y0, t.x1] * t.tx
+    bottom = height[t.y1, t.x0] * (1.0 - t.tx) + height[t.y1, t.x1] * t.tx
+    return top * (1.0 - t.ty) + bottom * t.ty
 
 
 @wp.kernel

@@ -31,23 +31,48 @@ def uv_to_texel(uv: wp.vec2, width: int, height: int) -> wp.vec2:
     return wp.vec2(uv[0] * float(width) - 0.5, (1.0 - uv[1]) * float(height) - 0.5)
 
 
+@wp.struct
+class BilinearTaps:
+    """The four texels around a point and its weights: rows y0, y1, columns x0, x1 (already
+    wrapped or clamped), fractions tx (along columns) and ty (along rows)."""
+
+    x0: int
+    x1: int
+    y0: int
+    y1: int
+    tx: float
+    ty: float
+
+
+@wp.func
+def bilinear_taps_at(px: float, py: float, cols: int, rows: int, wrap: int) -> BilinearTaps:
+    """Bilinear taps at continuous texel coordinates (px column, py row; centres at integers)."""
+    x0f = wp.floor(px)
+    y0f = wp.floor(py)
+    taps = BilinearTaps()
+    taps.tx = px - x0f
+    taps.ty = py - y0f
+    taps.x0 = wrap_or_clamp(int(x0f), cols, wrap)
+    taps.x1 = wrap_or_clamp(int(x0f) + 1, cols, wrap)
+    taps.y0 = wrap_or_clamp(int(y0f), rows, wrap)
+    taps.y1 = wrap_or_clamp(int(y0f) + 1, rows, wrap)
+    return taps
+
+
+@wp.func
+def bilinear_taps(uv: wp.vec2, cols: int, rows: int, wrap: int) -> BilinearTaps:
+    """Bilinear taps of a cols × rows image at `uv` (UV units, v up)."""
+    p = uv_to_texel(uv, cols, rows)
+    return bilinear_taps_at(p[0], p[1], cols, rows, wrap)
+
+
 @wp.func
 def sample_bilinear(image: wp.array2d(dtype=float), uv: wp.vec2, wrap: int) -> float:
     """Bilinearly filtered value of a one-channel image at `uv` (UV units, v up)."""
-    rows = image.shape[0]
-    cols = image.shape[1]
-    p = uv_to_texel(uv, cols, rows)
-    x0f = wp.floor(p[0])
-    y0f = wp.floor(p[1])
-    tx = p[0] - x0f
-    ty = p[1] - y0f
-    x0 = wrap_or_clamp(int(x0f), cols, wrap)
-    x1 = wrap_or_clamp(int(x0f) + 1, cols, wrap)
-    y0 = wrap_or_clamp(int(y0f), rows, wrap)
-    y1 = wrap_or_clamp(int(y0f) + 1, rows, wrap)
-    top = image[y0, x0] * (1.0 - tx) + image[y0, x1] * tx
-    bottom = image[y1, x0] * (1.0 - tx) + image[y1, x1] * tx
-    return top * (1.0 - ty) + bottom * ty
+    t = bilinear_taps(uv, image.shape[1], image.shape[0], wrap)
+    top = image[t.y0, t.x0] * (1.0 - t.tx) + image[t.y0, t.x1] * t.tx
+    bottom = image[t.y1, t.x0] * (1.0 - t.tx) + image[t.y1, t.x1] * t.tx
+    return top * (1.0 - t.ty) + bottom * t.ty
 
 
 @wp.func
@@ -64,20 +89,10 @@ def sample_nearest(image: wp.array2d(dtype=float), uv: wp.vec2, wrap: int) -> fl
 @wp.func
 def sample_bilinear_vec3(image: wp.array2d(dtype=wp.vec3), uv: wp.vec2, wrap: int) -> wp.vec3:
     """Bilinearly filtered value of a three-channel image at `uv` (UV units, v up)."""
-    rows = image.shape[0]
-    cols = image.shape[1]
-    p = uv_to_texel(uv, cols, rows)
-    x0f = wp.floor(p[0])
-    y0f = wp.floor(p[1])
-    tx = p[0] - x0f
-    ty = p[1] - y0f
-    x0 = wrap_or_clamp(int(x0f), cols, wrap)
-    x1 = wrap_or_clamp(int(x0f) + 1, cols, wrap)
-    y0 = wrap_or_clamp(int(y0f), rows, wrap)
-    y1 = wrap_or_clamp(int(y0f) + 1, rows, wrap)
-    top = image[y0, x0] * (1.0 - tx) + image[y0, x1] * tx
-    bottom = image[y1, x0] * (1.0 - tx) + image[y1, x1] * tx
-    return top * (1.0 - ty) + bottom * ty
+    t = bilinear_taps(uv, image.shape[1], image.shape[0], wrap)
+    top = image[t.y0, t.x0] * (1.0 - t.tx) + image[t.y0, t.x1] * t.tx
+    bottom = image[t.y1, t.x0] * (1.0 - t.tx) + image[t.y1, t.x1] * t.tx
+    return top * (1.0 - t.ty) + bottom * t.ty
 
 
 # ---------------------------------------------------------------------------------------------
