@@ -14,7 +14,7 @@ What is measured (every number after a warm-up, so kernel compilation is exclude
   (uploads, BVH build, tracing, statistics, dilation, copies back). "texel kernel" is the device
   time of the per-texel work alone (UV location of every sub-sample, two rays, normal frames,
   averaging). "bare rays" casts the same rays — every valid sub-sample's origin ± its smoothed
-  normal, same distances, the baker's tile order — through a kernel that does nothing but one
+  normal, same distances, the baker's ray order — through a kernel that does nothing but one
   `wp.mesh_query_ray` per thread, on the same BVH: the engine's ceiling.
 * shade — 1920×1080, one sample per pixel, every mode, the brick scene of `bench_shade` (2×2
   plane, 512² height field, camera at 30°): ms/frame of the render kernel and Mpixels/s.
@@ -75,16 +75,29 @@ QUICK = {
 
 
 # ------------------------------------------------------------------------------ kernels
+@wp.func
+def slot_texel(j: int, n_samples: int, order: wp.array(dtype=wp.int32)) -> wp.vec2i:
+    """(y·W + x, s) of the baker's sample slot j (`kernels.bake.sample_slot`; texel −1 in the
+    padding of partial tiles), order[t] being the t-th texel in the baker's tile order."""
+    lanes = bake_kernels.SAMPLE_LANES
+    group = j // (lanes * n_samples)
+    rest = j - group * lanes * n_samples
+    s = rest // lanes
+    return wp.vec2i(order[group * lanes + rest - s * lanes], s)
+
+
 @wp.kernel
 def valid_sample_flags(
     face: wp.array3d(dtype=wp.int32), order: wp.array(dtype=wp.int32), flags: wp.array(dtype=wp.int32)
 ):
-    """flags[k] = 1 for the valid sub-samples, k running over texels in the baker's tile order
-    (order[t] = y·W + x of the t-th texel) and samples within a texel."""
-    t, s = wp.tid()
-    texel = order[t]
+    """flags[j] = 1 for the valid sub-samples, j running over the baker's sample slots."""
+    j = wp.tid()
+    ts = slot_texel(j, face.shape[2], order)
     width = face.shape[1]
-    flags[t * face.shape[2] + s] = wp.where(face[texel // width, texel % width, s] >= 0, 1, 0)
+    valid = 0
+    if ts[0] >= 0:
+        valid = wp.where(face[ts[0] // width, ts[0] % width, ts[1]] >= 0, 1, 0)
+    flags[j] = valid
 
 
 @wp.kernel
@@ -93,21 +106,23 @@ def sample_rays_kernel(
     bary: wp.array3d(dtype=wp.vec2f),
     order: wp.array(dtype=wp.int32),
     offsets: wp.array(dtype=wp.int32),
+    flags: wp.array(dtype=wp.int32),
     positions: wp.array(dtype=wp.vec3),
     ray_normals: wp.array(dtype=wp.vec3),
     origins: wp.array(dtype=wp.vec3),
     directions: wp.array(dtype=wp.vec3),
 ):
     """The baker's ray of each valid sub-sample: the low point and its unit smoothed normal."""
-    t, s = wp.tid()
-    texel = order[t]
-    width = face.shape[1]
-    y = texel // width
-    x = texel % width
-    f = face[y, x, s]
-    if f < 0:
+    j = wp.tid()
+    if flags[j] == 0:
         return
-    k = offsets[t * face.shape[2] + s]
+    ts = slot_texel(j, face.shape[2], order)
+    width = face.shape[1]
+    y = ts[0] // width
+    x = ts[0] % width
+    s = ts[1]
+    f = face[y, x, s]
+    k = offsets[j]
     b = bary[y, x, s]
     c = 3 * f
     w2 = 1.0 - b[0] - b[1]
@@ -237,7 +252,7 @@ def high_meshes(rings: tuple[int, ...], report: Report) -> list:
 
 def tile_order(width: int, height: int) -> np.ndarray:
     """Linear texel indices y·W + x in the order the baker's threads visit them (TILE×TILE tiles
-    row by row, texels row by row inside a tile)."""
+    row by row, texels row by row inside a tile), −1 for the padding of partial tiles."""
     tile = int(bake_kernels.TILE)
     tiles_x, tiles_y = -(-width // tile), -(-height // tile)
     t = np.arange(tiles_x * tiles_y * tile * tile, dtype=np.int64)
@@ -245,27 +260,21 @@ def tile_order(width: int, height: int) -> np.ndarray:
     x = (tile_id % tiles_x) * tile + local % tile
     y = (tile_id // tiles_x) * tile + local // tile
     keep = (x < width) & (y < height)
-    return (y[keep] * width + x[keep]).astype(np.int32)
+    return np.where(keep, y * width + x, -1).astype(np.int32)
 
 
 def bake_rays(low, high_device_mesh, size: int, grid: int, device):
     """Device arrays (origins, directions) of every valid sub-sample of a size² bake, in the
-    baker's tile order."""
+    order of the baker's sample slots (tiles, then groups of 32 texels, then samples)."""
     config = BakeConfig(size=size, samples=grid, front=FRONT, rear=REAR, device=str(device))
     low_arrays = _low_arrays(low, None, config, device)
     rasterizer = UVRasterizer(low, size, size, grid, device)
     texels = rasterizer.allocate(size)
     rasterizer.rasterize_rows(0, size, texels)
     order = wp.array(tile_order(size, size), dtype=wp.int32, device=device)
-    n_samples = grid * grid
-    flags = wp.empty(size * size * n_samples, dtype=wp.int32, device=device)
-    wp.launch(
-        valid_sample_flags,
-        dim=(size * size, n_samples),
-        inputs=[texels["face"], order],
-        outputs=[flags],
-        device=device,
-    )
+    n_slots = order.shape[0] * grid * grid
+    flags = wp.empty(n_slots, dtype=wp.int32, device=device)
+    wp.launch(valid_sample_flags, dim=n_slots, inputs=[texels["face"], order], outputs=[flags], device=device)
     offsets = wp.empty_like(flags)
     wp.utils.array_scan(flags, offsets, inclusive=False)
     n_valid = int(offsets[-1:].numpy()[0] + flags[-1:].numpy()[0])
@@ -273,15 +282,8 @@ def bake_rays(low, high_device_mesh, size: int, grid: int, device):
     directions = wp.empty(n_valid, dtype=wp.vec3, device=device)
     wp.launch(
         sample_rays_kernel,
-        dim=(size * size, n_samples),
-        inputs=[
-            texels["face"],
-            texels["bary"],
-            order,
-            offsets,
-            low_arrays["positions"],
-            low_arrays["ray_normals"],
-        ],
+        dim=n_slots,
+        inputs=[texels["face"], texels["bary"], order, offsets, flags, low_arrays["positions"], low_arrays["ray_normals"]],
         outputs=[origins, directions],
         device=device,
     )

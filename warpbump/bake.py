@@ -7,14 +7,15 @@ the low point), and records the high mesh's normal at the hit — in object spac
 mesh's MikkTSpace frame — and the signed distance along the normal. Sub-samples are averaged as
 decoded unit vectors and renormalised. Texels whose rays all miss are marked, never hidden.
 
-Everything per texel happens in one kernel: one thread per texel finds the texel's UV faces with
-a single query of the UV BVH, locates its sub-samples in them (the rasteriser's rules, bit for
-bit), traces them and averages; threads go over the atlas in 8×8 tiles so the rays of a GPU warp
-are neighbours (coherent BVH traversal). No texel map is stored, so memory is the output images
-alone. Statistics, masks and dilation then run on the device too, and each map crosses to the
-host once. The image is launched in tile-row chunks (a few on CUDA, for progress; on the CPU a
-thread pool runs them, since Warp CPU launches release the GIL), and the result is the same bytes
-whatever the chunking.
+The work runs as a short wavefront of kernels per chunk of the image (`kernels.bake` says what
+each does): locate every sub-sample in the UV atlas (the rasteriser's rules, bit for bit), trace
+— one ray per thread in the common case, shaped like a bare ray query — then reduce each texel's
+samples, and give the few texels whose samples found nothing a second chance (nudged retries,
+the closest-point fallback). Threads go over the atlas in 8×8 tiles so the rays of a GPU warp are
+neighbours (coherent BVH traversal). Statistics, masks and dilation run on the device too, and
+each map crosses to the host once. Chunks bound the per-sample buffers' memory and report
+progress (on the CPU a thread pool runs them, since Warp CPU launches release the GIL); the
+result is the same bytes whatever the chunking.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ DEFAULT_BVH = {False: ("sah", 4), True: ("lbvh", 1)}
 # not compile: Warp's BVH stacks need more than 48 KiB of shared memory per block). Then the
 # per-sample buffers: bytes per sample and the budget of one chunk.
 TRACE_BLOCK_DIM = 64
-SAMPLE_BYTES = 4 + 8 + 4 + 8 + 4 + 4 + 2 * (4 + 8 + 4)
+SAMPLE_BYTES = 4 + 8 + 2 * (4 + 8 + 4) + 4
 CHUNK_BYTES_CUDA = 1 << 30
 CHUNK_BYTES_CPU = 1 << 26
 # Default search distances, as a fraction of the low mesh's bounding-box diagonal.
@@ -217,17 +218,18 @@ def bake(
         texels = n_tile_rows * tiles_x * tile * tile
         buffers = getattr(local, "buffers", None)
         if buffers is None:
-            buffers = local.buffers = _sample_buffers(chunk_tiles * tiles_x * tile * tile * n_samples, dev)
-        ray_face, ray_uv, ray_t = (
-            buffers[k][: 2 * texels * n_samples] for k in ("ray_face", "ray_uv", "ray_t")
-        )
-        face, bary, hit_face, hit_uv, hit_height, hit_info = (
-            buffers[k][: texels * n_samples]
-            for k in ("face", "bary", "hit_face", "hit_uv", "hit_height", "hit_info")
-        )
-        hits = [hit_face, hit_uv, hit_height, hit_info]
+            chunk_texels = chunk_tiles * tiles_x * tile * tile
+            buffers = local.buffers = _sample_buffers(chunk_texels, n_samples, not fast_path, dev)
+        n = texels * n_samples
+        face, bary = buffers["face"][:n], buffers["bary"][:n]
+        rays_out = [buffers[k][: 2 * n] for k in ("ray_face", "ray_uv", "ray_t")]
+        sample_rays = buffers["sample_rays"][:n] if not fast_path else buffers["sample_rays"]
+        repair_count, repair_texels = buffers["repair_count"], buffers["repair_texels"]
         # every per-sample kernel starts from the sample's low point and ray normal
         samples_in = [face, bary, low_arrays["positions"], low_arrays["ray_normals"]]
+        normals_in = [low_arrays["ray_normals"], low_arrays["frame_normals"], low_arrays["tangents"]]
+        high_in = [high_normals_wp, int(config.high_normals == "face"), low_arrays["texel_size"]]
+        texel_out = [out[k] for k in ("normal_os", "normal_ts", "height", "status", "rays", "texel_size")]
         with stages.time("locate"):
             wp.launch(
                 bake_kernels.locate_samples_kernel,
@@ -236,82 +238,71 @@ def bake(
                 outputs=[out["coverage"], face, bary],
                 device=dev,
             )
-        if fast_path:
-            with stages.time("trace"):
+        with stages.time("trace"):
+            if fast_path:
                 wp.launch(
                     bake_kernels.trace_rays_kernel,
-                    dim=2 * texels * n_samples,
-                    inputs=[
-                        *samples_in,
-                        high_bvh.id,
-                        float(front),
-                        float(rear),
-                    ],
-                    outputs=[ray_face, ray_uv, ray_t],
+                    dim=2 * n,
+                    inputs=[*samples_in, high_bvh.id, float(front), float(rear)],
+                    outputs=rays_out,
                     device=dev,
                     block_dim=TRACE_BLOCK_DIM,
                 )
-        else:
-            with stages.time("trace"):
+            else:
                 wp.launch(
                     bake_kernels.trace_samples_kernel,
-                    dim=texels * n_samples,
-                    inputs=[
-                        *samples_in,
-                        cage_wp,
-                        use_cage,
-                        high_bvh.id,
-                        float(front),
-                        float(rear),
-                        policy,
-                        reject_back,
-                    ],
-                    outputs=hits,
+                    dim=n,
+                    inputs=[*samples_in, cage_wp, use_cage, high_bvh.id, float(front), float(rear), policy, reject_back],
+                    outputs=[*rays_out, sample_rays],
                     device=dev,
                     block_dim=TRACE_BLOCK_DIM,
                 )
-        with stages.time("retry"):
-            wp.launch(
-                bake_kernels.retry_samples_kernel,
-                dim=texels * n_samples,
-                inputs=[
-                    *samples_in,
-                    use_cage,
-                    high_bvh.id,
-                    float(front),
-                    float(rear),
-                    policy,
-                    reject_back,
-                    int(config.closest_if_miss),
-                    int(fast_path),
-                    ray_face,
-                    ray_uv,
-                    ray_t,
-                ],
-                outputs=hits,
-                device=dev,
-            )
         with stages.time("reduce"):
+            repair_count.zero_()
             wp.launch(
                 bake_kernels.reduce_texels_kernel,
                 dim=texels,
                 inputs=[
                     n_samples,
                     tile_row0,
+                    int(not fast_path),
                     face,
                     bary,
-                    *hits,
-                    low_arrays["ray_normals"],
-                    low_arrays["frame_normals"],
-                    low_arrays["tangents"],
+                    *rays_out,
+                    sample_rays,
+                    *normals_in,
                     high_bvh.id,
-                    high_normals_wp,
-                    int(config.high_normals == "face"),
-                    low_arrays["texel_size"],
+                    *high_in,
                 ],
-                outputs=[
-                    out[k] for k in ("normal_os", "normal_ts", "height", "status", "rays", "texel_size")
+                outputs=[*texel_out, repair_count, repair_texels],
+                device=dev,
+            )
+        with stages.time("repair"):
+            wp.launch(
+                bake_kernels.repair_texels_kernel,
+                dim=texels,
+                inputs=[
+                    n_samples,
+                    tile_row0,
+                    int(not fast_path),
+                    repair_count,
+                    repair_texels,
+                    face,
+                    bary,
+                    *rays_out,
+                    sample_rays,
+                    low_arrays["positions"],
+                    *normals_in,
+                    high_bvh.id,
+                    float(front),
+                    float(rear),
+                    policy,
+                    reject_back,
+                    int(cage is None),
+                    int(config.closest_if_miss),
+                    *high_in,
                 ],
+                outputs=texel_out,
                 device=dev,
             )
         stages.chunk_done()  # on CUDA: synchronise, so that progress tells the truth
@@ -533,18 +524,19 @@ def _one_ray_per_thread(config: BakeConfig, cage: Mesh | None) -> bool:
     return cage is None and config.policy == "nearest" and not config.ignore_backfaces
 
 
-def _sample_buffers(n: int, dev) -> dict[str, wp.array]:
-    """Per-sample buffers of one chunk (see `kernels.bake`): location and search results."""
+def _sample_buffers(texels: int, n_samples: int, per_sample_searches: bool, dev) -> dict[str, wp.array]:
+    """Buffers of one chunk of `texels` texels (see `kernels.bake`): each sample's location, its
+    two ray slots, (for the per-sample searches) its ray count, and the repair queue."""
+    n = texels * n_samples
     return {
         "face": wp.empty(n, dtype=wp.int32, device=dev),
         "bary": wp.empty(n, dtype=wp.vec2f, device=dev),
-        "hit_face": wp.empty(n, dtype=wp.int32, device=dev),
-        "hit_uv": wp.empty(n, dtype=wp.vec2f, device=dev),
-        "hit_height": wp.empty(n, dtype=float, device=dev),
-        "hit_info": wp.empty(n, dtype=wp.int32, device=dev),
         "ray_face": wp.empty(2 * n, dtype=wp.int32, device=dev),
         "ray_uv": wp.empty(2 * n, dtype=wp.vec2f, device=dev),
         "ray_t": wp.empty(2 * n, dtype=float, device=dev),
+        "sample_rays": wp.empty(n if per_sample_searches else 1, dtype=wp.int32, device=dev),
+        "repair_count": wp.zeros(1, dtype=wp.int32, device=dev),
+        "repair_texels": wp.empty(texels, dtype=wp.int32, device=dev),
     }
 
 

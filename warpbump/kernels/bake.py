@@ -165,19 +165,32 @@ def high_normal(
     )
 
 
-# The bake runs as a short wavefront per chunk of tiles, so that the kernel that traces —
-# by far the most threads and the most time — stays as small as a bare ray query: few
-# registers, full occupancy, one thread per ray pair. Per-sample buffers (index
-# k = texel · S + s, texels in tile order) carry the work from one kernel to the next:
+# The bake runs as a short wavefront per chunk of tiles, so that the kernel that traces — by
+# far the most threads and the most time — stays as small as a bare ray query: few registers,
+# full occupancy, one ray per thread. Per-sample buffers carry the work from one kernel to the
+# next, at the slots of `sample_slot`:
 #   locate_samples_kernel  (per texel)  UV faces of the texel, each sample's face + barycentrics
-#   trace_samples_kernel   (per sample) the main search along the normal (or from the cage), or
-#   trace_rays_kernel      (per ray)    the same for the common case, one ray per thread
-#   retry_samples_kernel   (per sample) (merges ray pairs;) only samples that missed: nudged
-#                                       retries, closest point
-#   reduce_texels_kernel   (per texel)  high normals, tangent frames, averages, masks
+#   trace_rays_kernel      (per ray)    the common search (nearest hit along ±n), a ray per thread
+#   trace_samples_kernel   (per sample) or every other search (cage, outermost, back faces)
+#   reduce_texels_kernel   (per texel)  nearer hit of each ray pair, high normals, tangent frames,
+#                                       averages; texels with a sample that found nothing are
+#                                       queued for
+#   repair_texels_kernel   (per queued texel) the same, with nudged retries and the closest-point
+#                                       fallback for those samples (rare, so kept out of the rest)
 FACE_NONE = wp.constant(-1)  # sample outside every face, or (results) nothing found
-RESULT_FALLBACK = wp.constant(65536)  # `info` bit: the hit is the closest-point fallback
-RESULT_RAYS_MASK = wp.constant(65535)  # `info` bits: rays cast for the sample
+# Per-sample buffers interleave the samples of SAMPLE_LANES consecutive texels (one GPU warp
+# of the per-texel kernels): lane l reads sample s of its texel next to lane l + 1's, so the
+# per-texel loops over samples load and store whole cache lines.
+SAMPLE_LANES = wp.constant(32)
+
+
+@wp.func
+def sample_slot(texel: int, s: int, n_samples: int) -> int:
+    """Index of sample s of the chunk's `texel`-th texel (tile order) in the per-sample buffers:
+    (texel // 32, s, texel % 32) row-major. A chunk's texel count is a multiple of 64 (whole
+    8×8 tiles), so the slots of a chunk of T texels are exactly 0 … T·n_samples − 1."""
+    group = texel // SAMPLE_LANES
+    return (group * n_samples + s) * SAMPLE_LANES + texel - group * SAMPLE_LANES
 
 
 @wp.kernel
@@ -194,7 +207,8 @@ def locate_samples_kernel(
     query, then each of its n_grid² sub-samples located in them (the `kernels.raster` rules, bit
     for bit); a texel with no sample inside a face but overlapping one is a conservative border
     texel whose samples take that face's nearest points. Writes coverage[y, x] (0 empty,
-    1 inside, 2 border) and, per sample, the face (FACE_NONE outside) and barycentrics."""
+    1 inside, 2 border) and, per sample (`sample_slot`), the face (FACE_NONE outside) and
+    barycentrics."""
     i = wp.tid()
     img_h = coverage.shape[0]
     img_w = coverage.shape[1]
@@ -202,10 +216,9 @@ def locate_samples_kernel(
     x = xy[0]
     y = xy[1]
     n_samples = n_grid * n_grid
-    k0 = i * n_samples
     if x >= img_w or y >= img_h:
         for s in range(n_samples):
-            sample_face[k0 + s] = FACE_NONE
+            sample_face[sample_slot(i, s, n_samples)] = FACE_NONE
         return
     candidates = raster.texel_faces(uv_mesh, uvs, x, y, img_w, img_h)
     n_inside = int(0)
@@ -219,8 +232,9 @@ def locate_samples_kernel(
             b = cover.bary
         if f >= 0:
             n_inside += 1
-        sample_face[k0 + s] = f
-        sample_bary[k0 + s] = b
+        k = sample_slot(i, s, n_samples)
+        sample_face[k] = f
+        sample_bary[k] = b
     cov = int(0)
     if n_inside > 0:
         cov = 1
@@ -230,65 +244,10 @@ def locate_samples_kernel(
             cov = 2
             for s in range(n_samples):
                 p_uv = raster.sample_uv(x, y, s, n_grid, img_w, img_h)
-                sample_face[k0 + s] = border_f
-                sample_bary[k0 + s] = raster.border_sample_bary(uvs, border_f, p_uv)
+                k = sample_slot(i, s, n_samples)
+                sample_face[k] = border_f
+                sample_bary[k] = raster.border_sample_bary(uvs, border_f, p_uv)
     coverage[y, x] = wp.uint8(cov)
-
-
-@wp.kernel
-def trace_samples_kernel(
-    sample_face: wp.array(dtype=wp.int32),
-    sample_bary: wp.array(dtype=wp.vec2f),
-    low_positions: wp.array(dtype=wp.vec3),
-    ray_normals: wp.array(dtype=wp.vec3),
-    cage_positions: wp.array(dtype=wp.vec3),
-    use_cage: int,
-    high: wp.uint64,
-    front: float,
-    rear: float,
-    policy: int,
-    reject_back: int,
-    hit_face: wp.array(dtype=wp.int32),
-    hit_uv: wp.array(dtype=wp.vec2f),
-    hit_height: wp.array(dtype=float),
-    hit_info: wp.array(dtype=wp.int32),
-):
-    """One thread per sample: the main search of the high mesh for the low point of the sample
-    — along ± the smoothed normal within [−rear, +front] (`search_along_normal`), or from the
-    cage point towards the low point. hit_face/uv: the high face and its barycentrics
-    (FACE_NONE: nothing found); hit_height: signed distance along the ray normal, mesh units;
-    hit_info: rays cast."""
-    k = wp.tid()
-    f = sample_face[k]
-    if f < 0:
-        hit_face[k] = FACE_NONE
-        hit_info[k] = 0
-        return
-    b = sample_bary[k]
-    p = low_point(low_positions, f, b)
-    n = low_ray_normal(ray_normals, f, b)
-    hit = RayHit()
-    hit.found = 0
-    hit.rays = 0
-    if use_cage != 0:
-        cage = low_point(cage_positions, f, b)
-        to_low = p - cage
-        dist = wp.length(to_low)
-        if dist > 0.0:
-            hit = closest_accepted_hit(high, cage, to_low / dist, dist + rear, n, reject_back)
-            if hit.found:
-                hit.t = dist - hit.t  # signed distance in front of the low point, along the ray
-        else:
-            hit = search_along_normal(high, p, n, front, rear, policy, reject_back)
-    else:
-        hit = search_along_normal(high, p, n, front, rear, policy, reject_back)
-    hit_info[k] = hit.rays
-    if hit.found:
-        hit_face[k] = hit.face
-        hit_uv[k] = wp.vec2f(hit.u, hit.v)
-        hit_height[k] = hit.t
-    else:
-        hit_face[k] = FACE_NONE
 
 
 @wp.kernel
@@ -305,9 +264,9 @@ def trace_rays_kernel(
     ray_t: wp.array(dtype=float),
 ):
     """The common case's search (nearest hit, no cage, no back-face rejection) as one ray per
-    thread, the shape of a bare ray query: ray r < N goes from sample r's low point along +n
-    (max `front`), ray N + r along −n (max `rear`). Writes the hit's face (FACE_NONE: none),
-    barycentrics and distance; `retry_samples_kernel` merges each pair exactly as
+    thread, the shape of a bare ray query: ray r < N goes from the low point of sample slot r
+    along +n (max `front`), ray N + r along −n (max `rear`). Writes the hit's face (FACE_NONE:
+    none), barycentrics and distance; `reduce_texels_kernel` keeps the nearer of each pair, as
     `search_along_normal` would."""
     r = wp.tid()
     n_samples = sample_face.shape[0]
@@ -334,97 +293,248 @@ def trace_rays_kernel(
         ray_face[r] = FACE_NONE
 
 
+@wp.func
+def cage_search(
+    high: wp.uint64, cage: wp.vec3, p: wp.vec3, n: wp.vec3, front: float, rear: float, policy: int, reject_back: int
+) -> RayHit:
+    """The search of a sample with a cage: from the cage point towards the low point p, up to
+    `rear` past it; `t` is the signed distance of the hit in front of p along the ray. Where the
+    cage point is the low point itself, the search along the normal instead."""
+    to_low = p - cage
+    dist = wp.length(to_low)
+    if dist > 0.0:
+        hit = closest_accepted_hit(high, cage, to_low / dist, dist + rear, n, reject_back)
+        if hit.found:
+            hit.t = dist - hit.t
+        return hit
+    return search_along_normal(high, p, n, front, rear, policy, reject_back)
+
+
 @wp.kernel
-def retry_samples_kernel(
+def trace_samples_kernel(
     sample_face: wp.array(dtype=wp.int32),
     sample_bary: wp.array(dtype=wp.vec2f),
     low_positions: wp.array(dtype=wp.vec3),
     ray_normals: wp.array(dtype=wp.vec3),
+    cage_positions: wp.array(dtype=wp.vec3),
     use_cage: int,
     high: wp.uint64,
     front: float,
     rear: float,
     policy: int,
     reject_back: int,
-    closest_if_miss: int,
-    merge_rays: int,
     ray_face: wp.array(dtype=wp.int32),
     ray_uv: wp.array(dtype=wp.vec2f),
     ray_t: wp.array(dtype=float),
-    hit_face: wp.array(dtype=wp.int32),
-    hit_uv: wp.array(dtype=wp.vec2f),
-    hit_height: wp.array(dtype=float),
-    hit_info: wp.array(dtype=wp.int32),
+    sample_rays: wp.array(dtype=wp.int32),
 ):
-    """One thread per sample. With `merge_rays` the sample's two rays from `trace_rays_kernel`
-    are first merged into its hit (the nearer one, as `search_along_normal` decides). Then only
-    valid samples that missed (rare) do more work: the search again from origins nudged around
-    the normal (rays aimed exactly at shared edges can slip through the BVH's non-watertight
-    test; not for cage rays), then — with `closest_if_miss` — the closest point of the high
-    mesh, marked RESULT_FALLBACK in hit_info."""
+    """One thread per sample slot k < N: every search but the common one — along ± the
+    smoothed normal with the outermost policy or back-face rejection (`search_along_normal`),
+    or from the cage point. Writes the hit into the first ray slot k (its face, FACE_NONE when
+    nothing was found, barycentrics, and the *signed* distance along the ray normal), marks the
+    second ray slot N + k empty, so that `reduce_texels_kernel` reads both paths alike, and
+    counts the rays cast in sample_rays[k]."""
     k = wp.tid()
+    n_samples = sample_face.shape[0]
+    ray_face[n_samples + k] = FACE_NONE
     f = sample_face[k]
-    if merge_rays != 0:
-        if f < 0:
-            hit_face[k] = FACE_NONE
-            hit_info[k] = 0
-            return
-        hit_info[k] = 2
-        n_samples = sample_face.shape[0]
-        out_f = ray_face[k]
-        back_f = ray_face[k + n_samples]
-        if back_f >= 0 and (out_f < 0 or ray_t[k + n_samples] < ray_t[k]):
-            hit_face[k] = back_f
-            hit_uv[k] = ray_uv[k + n_samples]
-            hit_height[k] = -ray_t[k + n_samples]
-            return
-        hit_face[k] = out_f
-        if out_f >= 0:
-            hit_uv[k] = ray_uv[k]
-            hit_height[k] = ray_t[k]
-            return
-    if f < 0 or hit_face[k] >= 0:
+    if f < 0:
+        ray_face[k] = FACE_NONE
+        sample_rays[k] = 0
         return
     b = sample_bary[k]
     p = low_point(low_positions, f, b)
     n = low_ray_normal(ray_normals, f, b)
-    rays = hit_info[k]
     hit = RayHit()
-    hit.found = 0
-    if use_cage == 0:
-        side = perpendicular(n)
-        other = wp.cross(n, side)
-        nudge = RETRY_NUDGE * (front + rear)
-        for r in range(RETRIES):
-            if not hit.found:
-                angle = float(r) * 1.5707963
-                nudged = p + (side * wp.cos(angle) + other * wp.sin(angle)) * nudge
-                hit = search_along_normal(high, nudged, n, front, rear, policy, reject_back)
-                rays += hit.rays
+    if use_cage != 0:
+        hit = cage_search(high, low_point(cage_positions, f, b), p, n, front, rear, policy, reject_back)
+    else:
+        hit = search_along_normal(high, p, n, front, rear, policy, reject_back)
+    sample_rays[k] = hit.rays
     if hit.found:
-        hit_face[k] = hit.face
-        hit_uv[k] = wp.vec2f(hit.u, hit.v)
-        hit_height[k] = hit.t
-    elif closest_if_miss != 0:
-        q = wp.mesh_query_point_no_sign(high, p, 1.0e30)
-        if q.result:
-            hit_face[k] = q.face
-            hit_uv[k] = wp.vec2f(q.u, q.v)
-            hit_height[k] = wp.dot(wp.mesh_eval_position(high, q.face, q.u, q.v) - p, n)
-            rays = rays | RESULT_FALLBACK
-    hit_info[k] = rays
+        ray_face[k] = hit.face
+        ray_uv[k] = wp.vec2f(hit.u, hit.v)
+        ray_t[k] = hit.t
+    else:
+        ray_face[k] = FACE_NONE
+
+
+@wp.struct
+class SampleHit:
+    """What one sample found: the high face (FACE_NONE: nothing), its barycentrics, the signed
+    height along the low normal, and whether it is the closest-point fallback."""
+
+    face: int
+    u: float
+    v: float
+    height: float
+    fallback: int
+
+
+@wp.func
+def nearer_ray_hit(
+    ray_face: wp.array(dtype=wp.int32), ray_uv: wp.array(dtype=wp.vec2f), ray_t: wp.array(dtype=float), k: int
+) -> SampleHit:
+    """The hit of sample slot k from its two ray slots k (in front, +t) and N + k (behind, −t):
+    the nearer one, the front one on a tie — `search_along_normal`'s choice. (For the per-sample
+    searches slot N + k is empty and slot k holds the signed height already.)"""
+    n_samples = ray_face.shape[0] // 2
+    hit = SampleHit()
+    hit.fallback = 0
+    out_f = ray_face[k]
+    back_f = ray_face[k + n_samples]
+    if back_f >= 0 and (out_f < 0 or ray_t[k + n_samples] < ray_t[k]):
+        uv = ray_uv[k + n_samples]
+        hit.face = back_f
+        hit.u = uv[0]
+        hit.v = uv[1]
+        hit.height = -ray_t[k + n_samples]
+        return hit
+    hit.face = out_f
+    if out_f >= 0:
+        uv = ray_uv[k]
+        hit.u = uv[0]
+        hit.v = uv[1]
+        hit.height = ray_t[k]
+    return hit
+
+
+@wp.struct
+class TexelSums:
+    """A texel's running sums over its samples (see `add_sample`, `store_texel`)."""
+
+    n_valid: int  # samples inside (or at the border of) a low face
+    n_hit: int  # … that found the high mesh by ray
+    n_fallback: int  # … that took the closest-point fallback
+    n_rays: int
+    size: float  # world size of a texel on the first valid sample's face
+    sum_low: wp.vec3  # low ray normals (the output where nothing was found)
+    sum_os: wp.vec3
+    sum_ts: wp.vec3
+    sum_h: float
+
+
+@wp.func
+def empty_sums() -> TexelSums:
+    sums = TexelSums()
+    sums.n_valid = 0
+    sums.n_hit = 0
+    sums.n_fallback = 0
+    sums.n_rays = 0
+    sums.size = 0.0
+    sums.sum_low = wp.vec3(0.0, 0.0, 0.0)
+    sums.sum_os = wp.vec3(0.0, 0.0, 0.0)
+    sums.sum_ts = wp.vec3(0.0, 0.0, 0.0)
+    sums.sum_h = 0.0
+    return sums
+
+
+@wp.func
+def add_sample(
+    sums: TexelSums,
+    f: int,
+    b: wp.vec2f,
+    rays: int,
+    hit: SampleHit,
+    ray_normals: wp.array(dtype=wp.vec3),
+    frame_normals: wp.array(dtype=wp.vec3),
+    low_tangents: wp.array(dtype=wp.vec4),
+    high: wp.uint64,
+    high_normals: wp.array(dtype=wp.vec3),
+    high_face_normals: int,
+    face_texel_size: wp.array(dtype=float),
+) -> TexelSums:
+    """`sums` with the valid sample of low face f at barycentrics b added: its ray count, and
+    when it found something, the high normal in object space and in the low MikkTSpace frame
+    (flattened per-corner `frame_normals`, `low_tangents`) and the height."""
+    if sums.n_valid == 0:
+        sums.size = face_texel_size[f]
+    sums.n_valid += 1
+    sums.n_rays += rays
+    sums.sum_low += low_ray_normal(ray_normals, f, b)
+    if hit.face < 0:
+        return sums
+    if hit.fallback != 0:
+        sums.n_fallback += 1
+    else:
+        sums.n_hit += 1
+    sums.sum_h += hit.height
+    nh = high_normal(high, high_normals, high_face_normals, hit.face, hit.u, hit.v)
+    c = 3 * f
+    frame = interpolate_frame(
+        frame_normals[c],
+        frame_normals[c + 1],
+        frame_normals[c + 2],
+        low_tangents[c],
+        low_tangents[c + 1],
+        low_tangents[c + 2],
+        b[0],
+        b[1],
+    )
+    sums.sum_os += nh
+    sums.sum_ts += world_to_tangent(frame, nh)
+    return sums
+
+
+@wp.func
+def store_texel(
+    sums: TexelSums,
+    x: int,
+    y: int,
+    normal_os: wp.array2d(dtype=wp.vec3),
+    normal_ts: wp.array2d(dtype=wp.vec3),
+    height: wp.array2d(dtype=float),
+    status: wp.array2d(dtype=wp.uint8),
+    rays: wp.array2d(dtype=wp.int32),
+    texel_size: wp.array2d(dtype=float),
+):
+    """The texel's outputs from its sums: renormalised mean normals, mean height, status bits
+    (STATUS_MISS, STATUS_FALLBACK), rays and texel size. A texel whose every sample found
+    nothing keeps the low surface's own normal (flat in tangent space) and zero height; the
+    miss status says so."""
+    found = sums.n_hit + sums.n_fallback
+    out_os = wp.vec3(0.0, 0.0, 0.0)
+    if sums.n_valid > 0:
+        out_os = wp.normalize(sums.sum_low)
+    out_ts = wp.vec3(0.0, 0.0, 1.0)
+    out_h = float(0.0)
+    if found > 0:
+        out_os = wp.normalize(sums.sum_os)
+        out_ts = wp.normalize(sums.sum_ts)
+        out_h = sums.sum_h / float(found)
+    st = int(0)
+    if sums.n_valid > 0 and found == 0:
+        st = STATUS_MISS
+    elif sums.n_fallback > 0:
+        st = STATUS_FALLBACK
+    normal_os[y, x] = out_os
+    normal_ts[y, x] = out_ts
+    height[y, x] = out_h
+    status[y, x] = wp.uint8(st)
+    rays[y, x] = sums.n_rays
+    texel_size[y, x] = sums.size
+
+
+@wp.func
+def sample_rays_cast(sample_rays: wp.array(dtype=wp.int32), per_sample_searches: int, k: int) -> int:
+    """Rays the main search of sample slot k cast: two (one each way) for `trace_rays_kernel`,
+    else what `trace_samples_kernel` counted."""
+    if per_sample_searches != 0:
+        return sample_rays[k]
+    return 2
 
 
 @wp.kernel
 def reduce_texels_kernel(
     n_samples: int,
     tile_row0: int,
+    per_sample_searches: int,
     sample_face: wp.array(dtype=wp.int32),
     sample_bary: wp.array(dtype=wp.vec2f),
-    hit_face: wp.array(dtype=wp.int32),
-    hit_uv: wp.array(dtype=wp.vec2f),
-    hit_height: wp.array(dtype=float),
-    hit_info: wp.array(dtype=wp.int32),
+    ray_face: wp.array(dtype=wp.int32),
+    ray_uv: wp.array(dtype=wp.vec2f),
+    ray_t: wp.array(dtype=float),
+    sample_rays: wp.array(dtype=wp.int32),
     ray_normals: wp.array(dtype=wp.vec3),
     frame_normals: wp.array(dtype=wp.vec3),
     low_tangents: wp.array(dtype=wp.vec4),
@@ -438,13 +548,14 @@ def reduce_texels_kernel(
     status: wp.array2d(dtype=wp.uint8),
     rays: wp.array2d(dtype=wp.int32),
     texel_size: wp.array2d(dtype=float),
+    repair_count: wp.array(dtype=wp.int32),
+    repair_texels: wp.array(dtype=wp.int32),
 ):
-    """One thread per texel of the chunk (tile order): the renormalised sums of the found
-    samples' high normals in object space and in the low MikkTSpace frame (flattened per-corner
-    `frame_normals`, `low_tangents`), the mean signed height, status bits (STATUS_MISS,
-    STATUS_FALLBACK), rays cast, and the world size of a texel (`face_texel_size` of the first
-    valid sample's face). A texel whose every sample missed keeps the low surface's own normal
-    (flat in tangent space) and zero height; the miss status says so."""
+    """One thread per texel of the chunk (tile order): each valid sample's nearer ray hit
+    (`nearer_ray_hit`), then the texel's outputs (`add_sample`, `store_texel`). A texel with a
+    valid sample that found nothing is also appended to repair_texels (repair_count[0] is the
+    queue's length) for `repair_texels_kernel`, which overwrites its outputs. This kernel casts
+    no ray, so it stays small."""
     i = wp.tid()
     img_h = normal_os.shape[0]
     img_w = normal_os.shape[1]
@@ -453,70 +564,175 @@ def reduce_texels_kernel(
     y = xy[1]
     if x >= img_w or y >= img_h:
         return
-    n_rays = int(0)
-    size = float(0.0)
-    sum_os = wp.vec3(0.0, 0.0, 0.0)
-    sum_ts = wp.vec3(0.0, 0.0, 0.0)
-    sum_h = float(0.0)
-    sum_low = wp.vec3(0.0, 0.0, 0.0)
-    n_hit = int(0)
-    n_fallback = int(0)
-    n_valid = int(0)
+    sums = empty_sums()
+    missed = int(0)
     for s in range(n_samples):
-        k = i * n_samples + s
+        k = sample_slot(i, s, n_samples)
         f = sample_face[k]
         if f < 0:
             continue
-        if n_valid == 0:
-            size = face_texel_size[f]
-        n_valid += 1
-        b = sample_bary[k]
-        sum_low += low_ray_normal(ray_normals, f, b)
-        info = hit_info[k]
-        n_rays += info & RESULT_RAYS_MASK
-        hf = hit_face[k]
-        if hf < 0:
-            continue
-        if (info & RESULT_FALLBACK) != 0:
-            n_fallback += 1
-        else:
-            n_hit += 1
-        sum_h += hit_height[k]
-        uv = hit_uv[k]
-        nh = high_normal(high, high_normals, high_face_normals, hf, uv[0], uv[1])
-        c = 3 * f
-        frame = interpolate_frame(
-            frame_normals[c],
-            frame_normals[c + 1],
-            frame_normals[c + 2],
-            low_tangents[c],
-            low_tangents[c + 1],
-            low_tangents[c + 2],
-            b[0],
-            b[1],
+        hit = nearer_ray_hit(ray_face, ray_uv, ray_t, k)
+        if hit.face < 0:
+            missed = 1
+        sums = add_sample(
+            sums,
+            f,
+            sample_bary[k],
+            sample_rays_cast(sample_rays, per_sample_searches, k),
+            hit,
+            ray_normals,
+            frame_normals,
+            low_tangents,
+            high,
+            high_normals,
+            high_face_normals,
+            face_texel_size,
         )
-        sum_os += nh
-        sum_ts += world_to_tangent(frame, nh)
-    out_os = wp.vec3(0.0, 0.0, 0.0)
-    if n_valid > 0:
-        out_os = wp.normalize(sum_low)
-    out_ts = wp.vec3(0.0, 0.0, 1.0)
-    out_h = float(0.0)
-    if n_hit + n_fallback > 0:
-        out_os = wp.normalize(sum_os)
-        out_ts = wp.normalize(sum_ts)
-        out_h = sum_h / float(n_hit + n_fallback)
-    st = int(0)
-    if n_valid > 0 and n_hit + n_fallback == 0:
-        st = STATUS_MISS
-    elif n_fallback > 0:
-        st = STATUS_FALLBACK
-    normal_os[y, x] = out_os
-    normal_ts[y, x] = out_ts
-    height[y, x] = out_h
-    status[y, x] = wp.uint8(st)
-    rays[y, x] = n_rays
-    texel_size[y, x] = size
+    store_texel(sums, x, y, normal_os, normal_ts, height, status, rays, texel_size)
+    if missed != 0:
+        repair_texels[wp.atomic_add(repair_count, 0, 1)] = i
+
+
+@wp.struct
+class Retry:
+    """`retry_missed_sample`'s answer: the hit and the rays it cast."""
+
+    hit: SampleHit
+    rays: int
+
+
+@wp.func
+def retry_missed_sample(
+    high: wp.uint64,
+    p: wp.vec3,
+    n: wp.vec3,
+    front: float,
+    rear: float,
+    policy: int,
+    reject_back: int,
+    nudge_retries: int,
+    closest_if_miss: int,
+) -> Retry:
+    """The second chance of a sample at low point p (unit normal n) whose main search found
+    nothing: with `nudge_retries`, the search along the normal again from origins nudged around
+    it (rays aimed exactly at shared edges can slip through the BVH's non-watertight test; not
+    for cage rays), then — with `closest_if_miss` — the closest point of the high mesh, marked
+    as the fallback. The hit's height is the signed distance along n."""
+    result = Retry()
+    result.rays = 0
+    hit = SampleHit()
+    hit.face = FACE_NONE
+    hit.fallback = 0
+    if nudge_retries != 0:
+        side = perpendicular(n)
+        other = wp.cross(n, side)
+        nudge = RETRY_NUDGE * (front + rear)
+        for r in range(RETRIES):
+            if hit.face < 0:
+                angle = float(r) * 1.5707963
+                nudged = p + (side * wp.cos(angle) + other * wp.sin(angle)) * nudge
+                found = search_along_normal(high, nudged, n, front, rear, policy, reject_back)
+                result.rays += found.rays
+                if found.found:
+                    hit.face = found.face
+                    hit.u = found.u
+                    hit.v = found.v
+                    hit.height = found.t
+    if hit.face < 0 and closest_if_miss != 0:
+        q = wp.mesh_query_point_no_sign(high, p, 1.0e30)
+        if q.result:
+            hit.face = q.face
+            hit.u = q.u
+            hit.v = q.v
+            hit.height = wp.dot(wp.mesh_eval_position(high, q.face, q.u, q.v) - p, n)
+            hit.fallback = 1
+    result.hit = hit
+    return result
+
+
+@wp.kernel
+def repair_texels_kernel(
+    n_samples: int,
+    tile_row0: int,
+    per_sample_searches: int,
+    repair_count: wp.array(dtype=wp.int32),
+    repair_texels: wp.array(dtype=wp.int32),
+    sample_face: wp.array(dtype=wp.int32),
+    sample_bary: wp.array(dtype=wp.vec2f),
+    ray_face: wp.array(dtype=wp.int32),
+    ray_uv: wp.array(dtype=wp.vec2f),
+    ray_t: wp.array(dtype=float),
+    sample_rays: wp.array(dtype=wp.int32),
+    low_positions: wp.array(dtype=wp.vec3),
+    ray_normals: wp.array(dtype=wp.vec3),
+    frame_normals: wp.array(dtype=wp.vec3),
+    low_tangents: wp.array(dtype=wp.vec4),
+    high: wp.uint64,
+    front: float,
+    rear: float,
+    policy: int,
+    reject_back: int,
+    nudge_retries: int,
+    closest_if_miss: int,
+    high_normals: wp.array(dtype=wp.vec3),
+    high_face_normals: int,
+    face_texel_size: wp.array(dtype=float),
+    normal_os: wp.array2d(dtype=wp.vec3),
+    normal_ts: wp.array2d(dtype=wp.vec3),
+    height: wp.array2d(dtype=float),
+    status: wp.array2d(dtype=wp.uint8),
+    rays: wp.array2d(dtype=wp.int32),
+    texel_size: wp.array2d(dtype=float),
+):
+    """Thread j < repair_count[0] redoes queued texel repair_texels[j] as `reduce_texels_kernel`
+    did, giving each sample that found nothing its second chance (`retry_missed_sample`).
+    Launched over as many threads as the chunk has texels, since the queue's length stays on
+    the device; the rest return at once. Each texel is computed on its own, so the result does
+    not depend on the queue's order."""
+    j = wp.tid()
+    if j >= repair_count[0]:
+        return
+    i = repair_texels[j]
+    img_w = normal_os.shape[1]
+    xy = tile_texel(i, tile_row0, img_w)
+    sums = empty_sums()
+    for s in range(n_samples):
+        k = sample_slot(i, s, n_samples)
+        f = sample_face[k]
+        if f < 0:
+            continue
+        b = sample_bary[k]
+        n_rays = sample_rays_cast(sample_rays, per_sample_searches, k)
+        hit = nearer_ray_hit(ray_face, ray_uv, ray_t, k)
+        if hit.face < 0:
+            retry = retry_missed_sample(
+                high,
+                low_point(low_positions, f, b),
+                low_ray_normal(ray_normals, f, b),
+                front,
+                rear,
+                policy,
+                reject_back,
+                nudge_retries,
+                closest_if_miss,
+            )
+            hit = retry.hit
+            n_rays += retry.rays
+        sums = add_sample(
+            sums,
+            f,
+            b,
+            n_rays,
+            hit,
+            ray_normals,
+            frame_normals,
+            low_tangents,
+            high,
+            high_normals,
+            high_face_normals,
+            face_texel_size,
+        )
+    store_texel(sums, xy[0], xy[1], normal_os, normal_ts, height, status, rays, texel_size)
 
 
 @wp.kernel

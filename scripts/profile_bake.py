@@ -1,0 +1,272 @@
+"""Where the bake's device time goes: each bake kernel, launched once over a whole 4096² image,
+next to bare-ray kernels that isolate one cost at a time (output writes, origin gathers, ray
+order), with each kernel's registers per thread. A diagnostic companion to `bench_all.py` (whose
+numbers are the ones BENCHMARKS.md reports); warp + numpy only, procedural inputs.
+
+    python scripts/profile_bake.py --device cuda:0 [--size 4096] [--grid 4] [--rings 512]
+
+Rows (JSON lines): "registers" per kernel; "kernel" with best-of-3 device seconds and Mrays/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.dirname(__file__))
+
+import warp as wp
+
+from bench_all import FRONT, REAR, bake_rays, bare_rays_part_kernel, best_time
+
+from warpbump import _warp, procedural
+from warpbump.atlas import UVRasterizer
+from warpbump.bake import BakeConfig, _high_normals, _low_arrays, _face_texel_size, bake, high_mesh_bvh
+from warpbump.kernels import bake as bk
+from warpbump.kernels import raster
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def bare_full_output_kernel(
+    high: wp.uint64,
+    origins: wp.array(dtype=wp.vec3),
+    directions: wp.array(dtype=wp.vec3),
+    front: float,
+    rear: float,
+    ray_face: wp.array(dtype=wp.int32),
+    ray_uv: wp.array(dtype=wp.vec2f),
+    ray_t: wp.array(dtype=float),
+):
+    """Bare rays (compacted origins) writing what the baker's tracing kernel writes."""
+    i = wp.tid()
+    n = origins.shape[0]
+    k = i
+    d = directions[i % n]
+    max_t = front
+    if i >= n:
+        k = i - n
+        d = -d
+        max_t = rear
+    q = wp.mesh_query_ray(high, origins[k], d, max_t)
+    if q.result:
+        ray_face[i] = q.face
+        ray_uv[i] = wp.vec2f(q.u, q.v)
+        ray_t[i] = q.t
+    else:
+        ray_face[i] = -1
+
+
+@wp.kernel
+def trace_t_only_kernel(
+    sample_face: wp.array(dtype=wp.int32),
+    sample_bary: wp.array(dtype=wp.vec2f),
+    low_positions: wp.array(dtype=wp.vec3),
+    ray_normals: wp.array(dtype=wp.vec3),
+    high: wp.uint64,
+    front: float,
+    rear: float,
+    ray_t: wp.array(dtype=float),
+):
+    """The baker's tracing kernel (origins gathered from face + barycentrics) writing only t."""
+    r = wp.tid()
+    n_samples = sample_face.shape[0]
+    k = r
+    sign = 1.0
+    max_t = front
+    if r >= n_samples:
+        k = r - n_samples
+        sign = -1.0
+        max_t = rear
+    f = sample_face[k]
+    if f < 0:
+        return
+    b = sample_bary[k]
+    q = wp.mesh_query_ray(
+        high, bk.low_point(low_positions, f, b), bk.low_ray_normal(ray_normals, f, b) * sign, max_t
+    )
+    t = float(-1.0)
+    if q.result:
+        t = q.t
+    ray_t[r] = t
+
+
+@wp.kernel
+def texel_faces_only_kernel(
+    uv_mesh: wp.uint64, uvs: wp.array(dtype=wp.vec2d), width: int, counts: wp.array(dtype=wp.int32)
+):
+    """The UV-BVH part of `locate_samples_kernel` alone (its candidate count per texel)."""
+    i = wp.tid()
+    xy = bk.tile_texel(i, 0, width)
+    counts[i] = raster.texel_faces(uv_mesh, uvs, xy[0], xy[1], width, width).count
+
+
+@wp.kernel
+def texel_major_kernel(
+    n_samples: int,
+    face: wp.array(dtype=wp.int32),
+    bary: wp.array(dtype=wp.vec2f),
+    face_out: wp.array(dtype=wp.int32),
+    bary_out: wp.array(dtype=wp.vec2f),
+):
+    """The baker's sample slots (`sample_slot`: 32 texels interleaved) moved to texel-major order
+    k = texel·S + s, where a warp's 32 rays are the samples of 32/S neighbouring texels."""
+    k = wp.tid()
+    t = k // n_samples
+    s = k - t * n_samples
+    face_out[k] = face[bk.sample_slot(t, s, n_samples)]
+    bary_out[k] = bary[bk.sample_slot(t, s, n_samples)]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--device", default=None)
+    ap.add_argument("--size", type=int, default=4096)
+    ap.add_argument("--grid", type=int, default=4)
+    ap.add_argument("--rings", type=int, default=512)
+    args = ap.parse_args()
+    _warp.init()
+    dev = _warp.resolve_device(args.device)
+    print(json.dumps({"section": "tools", "ncu": shutil.which("ncu"), "nsys": shutil.which("nsys")}), flush=True)
+    size, grid = args.size, args.grid
+    low = procedural.uv_sphere(1.0, 16, 32)
+    high = procedural.bumpy_sphere(args.rings, 2 * args.rings)
+    config = BakeConfig(size=size, samples=grid, front=FRONT, rear=REAR, device=str(dev))
+    bake(high, low, BakeConfig(size=64, samples=grid, front=FRONT, rear=REAR, device=str(dev)))
+    t = time.perf_counter()
+    info = bake(high, low, config).info
+    print(
+        json.dumps(
+            {
+                "section": "bake",
+                "wall": round(time.perf_counter() - t, 4),
+                "seconds": {k: round(v, 4) for k, v in info["seconds"].items()},
+                "kernel_seconds": {k: round(v, 4) for k, v in info["kernel_seconds"].items()},
+                "rays": info["rays_cast"],
+                "chunks": info["chunks"],
+            }
+        ),
+        flush=True,
+    )
+
+    mesh = high_mesh_bvh(high, config, dev)
+    la = _low_arrays(low, None, config, dev)
+    uv = UVRasterizer(low, size, size, grid, dev)
+    tile = int(bk.TILE)
+    texels = (-(-size // tile) * tile) ** 2
+    n = texels * grid * grid
+    face = wp.empty(n, dtype=wp.int32, device=dev)
+    bary = wp.empty(n, dtype=wp.vec2f, device=dev)
+    coverage = wp.empty((size, size), dtype=wp.uint8, device=dev)
+    ray_face = wp.empty(2 * n, dtype=wp.int32, device=dev)
+    ray_uv = wp.empty(2 * n, dtype=wp.vec2f, device=dev)
+    ray_t = wp.empty(2 * n, dtype=float, device=dev)
+    counts = wp.empty(texels, dtype=wp.int32, device=dev)
+    high_normals = wp.array(
+        _high_normals(high, "auto").reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=dev
+    )
+    la["texel_size"] = wp.array(_face_texel_size(low, size, size), dtype=float, device=dev)
+    outs = [
+        wp.empty((size, size), dtype=d, device=dev)
+        for d in (wp.vec3, wp.vec3, float, wp.uint8, wp.int32, float)
+    ]
+    origins, directions = bake_rays(low, mesh, size, grid, dev)
+    n_rays = 2 * origins.shape[0]
+    samples_in = [face, bary, la["positions"], la["ray_normals"]]
+
+    def launch(kernel, dim, inputs, block=None):
+        return lambda: wp.launch(kernel, dim=dim, inputs=inputs, device=dev, block_dim=block or 256)
+
+    rows = []
+
+    def measure(name, fn, rays=None, kernel=None, block=256):
+        sec = best_time(fn, dev, 3)
+        row = {"section": "kernel", "name": name, "block": block, "seconds": round(sec, 5)}
+        if rays:
+            row["mrays_per_s"] = round(rays / sec / 1e6, 1)
+        if kernel is not None and dev.is_cuda:
+            try:
+                row.update(wp.get_cuda_kernel_properties(kernel, dev, block_dim=block))
+            except Exception as exc:  # noqa: BLE001 - a diagnostic: report and go on
+                row["properties_error"] = str(exc)[:120]
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+
+    measure(
+        "locate",
+        launch(bk.locate_samples_kernel, texels, [uv.bvh_id, uv.uvs, grid, 0, coverage, face, bary]),
+        kernel=bk.locate_samples_kernel,
+    )
+    measure(
+        "texel_faces_only",
+        launch(texel_faces_only_kernel, texels, [uv.bvh_id, uv.uvs, size, counts]),
+        kernel=texel_faces_only_kernel,
+    )
+    trace_in = [*samples_in, mesh.id, FRONT, REAR, ray_face, ray_uv, ray_t]
+    for block in (64, 128, 256):
+        measure(
+            "trace_rays", launch(bk.trace_rays_kernel, 2 * n, trace_in, block), n_rays, bk.trace_rays_kernel, block
+        )
+        measure(
+            "bare",
+            launch(bare_rays_part_kernel, n_rays, [mesh.id, origins, directions, FRONT, REAR, 0, ray_t], block),
+            n_rays,
+            bare_rays_part_kernel,
+            block,
+        )
+    measure(
+        "bare_full_output",
+        launch(bare_full_output_kernel, n_rays, [mesh.id, origins, directions, FRONT, REAR, ray_face, ray_uv, ray_t], 64),
+        n_rays,
+        bare_full_output_kernel,
+        64,
+    )
+    measure(
+        "trace_t_only",
+        launch(trace_t_only_kernel, 2 * n, [*samples_in, mesh.id, FRONT, REAR, ray_t], 64),
+        n_rays,
+        trace_t_only_kernel,
+        64,
+    )
+    wp.launch(bk.trace_rays_kernel, dim=2 * n, inputs=trace_in, device=dev, block_dim=64)
+    repair_count = wp.zeros(1, dtype=wp.int32, device=dev)
+    repair_texels = wp.empty(texels, dtype=wp.int32, device=dev)
+    sample_rays = wp.empty(1, dtype=wp.int32, device=dev)
+    normals_in = [la["ray_normals"], la["frame_normals"], la["tangents"]]
+    high_in = [high_normals, 0, la["texel_size"]]
+
+    def reduce():
+        repair_count.zero_()
+        wp.launch(
+            bk.reduce_texels_kernel,
+            dim=texels,
+            inputs=[grid * grid, 0, 0, face, bary, ray_face, ray_uv, ray_t, sample_rays, *normals_in, mesh.id, *high_in],
+            outputs=[*outs, repair_count, repair_texels],
+            device=dev,
+        )
+
+    measure("reduce", reduce, kernel=bk.reduce_texels_kernel)
+    repair_in = [
+        grid * grid, 0, 0, repair_count, repair_texels, face, bary, ray_face, ray_uv, ray_t, sample_rays,
+        la["positions"], *normals_in, mesh.id, FRONT, REAR, 0, 0, 1, 0, *high_in, *outs,
+    ]
+    measure("repair", launch(bk.repair_texels_kernel, texels, repair_in), kernel=bk.repair_texels_kernel)
+    print(json.dumps({"section": "repair_queue", "texels": int(repair_count.numpy()[0])}), flush=True)
+    face2 = wp.empty_like(face)
+    bary2 = wp.empty_like(bary)
+    wp.launch(texel_major_kernel, dim=n, inputs=[grid * grid, face, bary, face2, bary2], device=dev)
+    trace_in2 = [face2, bary2, la["positions"], la["ray_normals"], mesh.id, FRONT, REAR, ray_face, ray_uv, ray_t]
+    measure("trace_rays_texel_major", launch(bk.trace_rays_kernel, 2 * n, trace_in2, 64), n_rays, bk.trace_rays_kernel, 64)
+    print(json.dumps({"section": "done", "valid_samples": origins.shape[0], "samples": n}), flush=True)
+
+
+if __name__ == "__main__":
+    main()
