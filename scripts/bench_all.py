@@ -283,7 +283,15 @@ def bake_rays(low, high_device_mesh, size: int, grid: int, device):
     wp.launch(
         sample_rays_kernel,
         dim=n_slots,
-        inputs=[texels["face"], texels["bary"], order, offsets, flags, low_arrays["positions"], low_arrays["ray_normals"]],
+        inputs=[
+            texels["face"],
+            texels["bary"],
+            order,
+            offsets,
+            flags,
+            low_arrays["positions"],
+            low_arrays["ray_normals"],
+        ],
         outputs=[origins, directions],
         device=device,
     )

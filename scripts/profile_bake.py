@@ -23,12 +23,11 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 sys.path.insert(0, os.path.dirname(__file__))
 
 import warp as wp
-
 from bench_all import FRONT, REAR, bake_rays, bare_rays_part_kernel, best_time
 
 from warpbump import _warp, procedural
 from warpbump.atlas import UVRasterizer
-from warpbump.bake import BakeConfig, _high_normals, _low_arrays, _face_texel_size, bake, high_mesh_bvh
+from warpbump.bake import BakeConfig, _face_texel_size, _high_normals, _low_arrays, bake, high_mesh_bvh
 from warpbump.kernels import bake as bk
 from warpbump.kernels import raster
 
@@ -135,7 +134,9 @@ def main() -> None:
     args = ap.parse_args()
     _warp.init()
     dev = _warp.resolve_device(args.device)
-    print(json.dumps({"section": "tools", "ncu": shutil.which("ncu"), "nsys": shutil.which("nsys")}), flush=True)
+    print(
+        json.dumps({"section": "tools", "ncu": shutil.which("ncu"), "nsys": shutil.which("nsys")}), flush=True
+    )
     size, grid = args.size, args.grid
     low = procedural.uv_sphere(1.0, 16, 32)
     high = procedural.bumpy_sphere(args.rings, 2 * args.rings)
@@ -195,7 +196,7 @@ def main() -> None:
         if kernel is not None and dev.is_cuda:
             try:
                 row.update(wp.get_cuda_kernel_properties(kernel, dev, block_dim=block))
-            except Exception as exc:  # noqa: BLE001 - a diagnostic: report and go on
+            except Exception as exc:
                 row["properties_error"] = str(exc)[:120]
         rows.append(row)
         print(json.dumps(row), flush=True)
@@ -213,18 +214,29 @@ def main() -> None:
     trace_in = [*samples_in, mesh.id, FRONT, REAR, ray_face, ray_uv, ray_t]
     for block in (64, 128, 256):
         measure(
-            "trace_rays", launch(bk.trace_rays_kernel, 2 * n, trace_in, block), n_rays, bk.trace_rays_kernel, block
+            "trace_rays",
+            launch(bk.trace_rays_kernel, 2 * n, trace_in, block),
+            n_rays,
+            bk.trace_rays_kernel,
+            block,
         )
         measure(
             "bare",
-            launch(bare_rays_part_kernel, n_rays, [mesh.id, origins, directions, FRONT, REAR, 0, ray_t], block),
+            launch(
+                bare_rays_part_kernel, n_rays, [mesh.id, origins, directions, FRONT, REAR, 0, ray_t], block
+            ),
             n_rays,
             bare_rays_part_kernel,
             block,
         )
     measure(
         "bare_full_output",
-        launch(bare_full_output_kernel, n_rays, [mesh.id, origins, directions, FRONT, REAR, ray_face, ray_uv, ray_t], 64),
+        launch(
+            bare_full_output_kernel,
+            n_rays,
+            [mesh.id, origins, directions, FRONT, REAR, ray_face, ray_uv, ray_t],
+            64,
+        ),
         n_rays,
         bare_full_output_kernel,
         64,
@@ -248,23 +260,73 @@ def main() -> None:
         wp.launch(
             bk.reduce_texels_kernel,
             dim=texels,
-            inputs=[grid * grid, 0, 0, face, bary, ray_face, ray_uv, ray_t, sample_rays, *normals_in, mesh.id, *high_in],
+            inputs=[
+                grid * grid,
+                0,
+                0,
+                face,
+                bary,
+                ray_face,
+                ray_uv,
+                ray_t,
+                sample_rays,
+                *normals_in,
+                mesh.id,
+                *high_in,
+            ],
             outputs=[*outs, repair_count, repair_texels],
             device=dev,
         )
 
     measure("reduce", reduce, kernel=bk.reduce_texels_kernel)
     repair_in = [
-        grid * grid, 0, 0, repair_count, repair_texels, face, bary, ray_face, ray_uv, ray_t, sample_rays,
-        la["positions"], *normals_in, mesh.id, FRONT, REAR, 0, 0, 1, 0, *high_in, *outs,
+        grid * grid,
+        0,
+        0,
+        repair_count,
+        repair_texels,
+        face,
+        bary,
+        ray_face,
+        ray_uv,
+        ray_t,
+        sample_rays,
+        la["positions"],
+        *normals_in,
+        mesh.id,
+        FRONT,
+        REAR,
+        0,
+        0,
+        1,
+        0,
+        *high_in,
+        *outs,
     ]
     measure("repair", launch(bk.repair_texels_kernel, texels, repair_in), kernel=bk.repair_texels_kernel)
     print(json.dumps({"section": "repair_queue", "texels": int(repair_count.numpy()[0])}), flush=True)
     face2 = wp.empty_like(face)
     bary2 = wp.empty_like(bary)
     wp.launch(texel_major_kernel, dim=n, inputs=[grid * grid, face, bary, face2, bary2], device=dev)
-    trace_in2 = [face2, bary2, la["positions"], la["ray_normals"], mesh.id, FRONT, REAR, ray_face, ray_uv, ray_t]
-    measure("trace_rays_texel_major", launch(bk.trace_rays_kernel, 2 * n, trace_in2, 64), n_rays, bk.trace_rays_kernel, 64)
+    trace_in2 = [
+        face2,
+        bary2,
+        la["positions"],
+        la["ray_normals"],
+        mesh.id,
+        FRONT,
+        REAR,
+        ray_face,
+        ray_uv,
+        ray_t,
+    ]
+    measure(
+        "trace_rays_texel_major",
+        launch(bk.trace_rays_kernel, 2 * n, trace_in2, 64),
+        n_rays,
+        bk.trace_rays_kernel,
+        64,
+    )
     print(json.dumps({"section": "done", "valid_samples": origins.shape[0], "samples": n}), flush=True)
 
 

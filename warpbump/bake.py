@@ -252,7 +252,16 @@ def bake(
                 wp.launch(
                     bake_kernels.trace_samples_kernel,
                     dim=n,
-                    inputs=[*samples_in, cage_wp, use_cage, high_bvh.id, float(front), float(rear), policy, reject_back],
+                    inputs=[
+                        *samples_in,
+                        cage_wp,
+                        use_cage,
+                        high_bvh.id,
+                        float(front),
+                        float(rear),
+                        policy,
+                        reject_back,
+                    ],
                     outputs=[*rays_out, sample_rays],
                     device=dev,
                     block_dim=TRACE_BLOCK_DIM,

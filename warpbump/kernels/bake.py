@@ -295,7 +295,14 @@ def trace_rays_kernel(
 
 @wp.func
 def cage_search(
-    high: wp.uint64, cage: wp.vec3, p: wp.vec3, n: wp.vec3, front: float, rear: float, policy: int, reject_back: int
+    high: wp.uint64,
+    cage: wp.vec3,
+    p: wp.vec3,
+    n: wp.vec3,
+    front: float,
+    rear: float,
+    policy: int,
+    reject_back: int,
 ) -> RayHit:
     """The search of a sample with a cage: from the cage point towards the low point p, up to
     `rear` past it; `t` is the signed distance of the hit in front of p along the ray. Where the
