@@ -125,6 +125,27 @@ def texel_major_kernel(
     bary_out[k] = bary[bk.sample_slot(t, s, n_samples)]
 
 
+def download(image: wp.array, dev) -> None:
+    """Seconds to bring one device image to a host NumPy array: `.numpy()` (pageable), a fresh
+    pinned array + copy, and a copy into a pinned array allocated beforehand."""
+    row = {"section": "download", "mib": round(image.capacity / 2**20, 1)}
+    row["numpy_s"] = round(best_time(image.numpy, dev, 3), 4)
+
+    def pinned_fresh():
+        host = wp.empty(image.shape, dtype=image.dtype, device="cpu", pinned=True)
+        wp.copy(host, image)
+        return host
+
+    row["pinned_fresh_s"] = round(best_time(pinned_fresh, dev, 3), 4)
+    host = wp.empty(image.shape, dtype=image.dtype, device="cpu", pinned=True)
+    row["pinned_reused_s"] = round(best_time(lambda: wp.copy(host, image), dev, 3), 4)
+    array = np.empty((image.capacity // 4,), dtype=np.float32)
+    row["host_memcpy_s"] = round(
+        best_time(lambda: np.copyto(array, host.numpy().reshape(-1).view(np.float32)), dev, 3), 4
+    )
+    print(json.dumps(row), flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--device", default=None)
@@ -327,6 +348,8 @@ def main() -> None:
         bk.trace_rays_kernel,
         64,
     )
+    if dev.is_cuda:
+        download(outs[0], dev)
     print(json.dumps({"section": "done", "valid_samples": origins.shape[0], "samples": n}), flush=True)
 
 
