@@ -48,6 +48,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 import warp as wp
 
+import warpbump.bake as bake_module
 from warpbump import _warp, procedural
 from warpbump.atlas import UVRasterizer
 from warpbump.bake import BakeConfig, _low_arrays, bake, high_mesh_bvh
@@ -76,10 +77,9 @@ QUICK = {
 
 # ------------------------------------------------------------------------------ kernels
 @wp.func
-def slot_texel(j: int, n_samples: int, order: wp.array(dtype=wp.int32)) -> wp.vec2i:
+def slot_texel(j: int, n_samples: int, lanes: int, order: wp.array(dtype=wp.int32)) -> wp.vec2i:
     """(y·W + x, s) of the baker's sample slot j (`kernels.bake.sample_slot`; texel −1 in the
     padding of partial tiles), order[t] being the t-th texel in the baker's tile order."""
-    lanes = bake_kernels.SAMPLE_LANES
     group = j // (lanes * n_samples)
     rest = j - group * lanes * n_samples
     s = rest // lanes
@@ -88,11 +88,14 @@ def slot_texel(j: int, n_samples: int, order: wp.array(dtype=wp.int32)) -> wp.ve
 
 @wp.kernel
 def valid_sample_flags(
-    face: wp.array3d(dtype=wp.int32), order: wp.array(dtype=wp.int32), flags: wp.array(dtype=wp.int32)
+    face: wp.array3d(dtype=wp.int32),
+    lanes: int,
+    order: wp.array(dtype=wp.int32),
+    flags: wp.array(dtype=wp.int32),
 ):
     """flags[j] = 1 for the valid sub-samples, j running over the baker's sample slots."""
     j = wp.tid()
-    ts = slot_texel(j, face.shape[2], order)
+    ts = slot_texel(j, face.shape[2], lanes, order)
     width = face.shape[1]
     valid = 0
     if ts[0] >= 0:
@@ -104,6 +107,7 @@ def valid_sample_flags(
 def sample_rays_kernel(
     face: wp.array3d(dtype=wp.int32),
     bary: wp.array3d(dtype=wp.vec2f),
+    lanes: int,
     order: wp.array(dtype=wp.int32),
     offsets: wp.array(dtype=wp.int32),
     flags: wp.array(dtype=wp.int32),
@@ -116,7 +120,7 @@ def sample_rays_kernel(
     j = wp.tid()
     if flags[j] == 0:
         return
-    ts = slot_texel(j, face.shape[2], order)
+    ts = slot_texel(j, face.shape[2], lanes, order)
     width = face.shape[1]
     y = ts[0] // width
     x = ts[0] % width
@@ -250,31 +254,40 @@ def high_meshes(rings: tuple[int, ...], report: Report) -> list:
     return meshes
 
 
-def tile_order(width: int, height: int) -> np.ndarray:
+def tile_order(width: int, height: int, morton: bool) -> np.ndarray:
     """Linear texel indices y·W + x in the order the baker's threads visit them (TILE×TILE tiles
-    row by row, texels row by row inside a tile), −1 for the padding of partial tiles."""
+    row by row; inside a tile row by row or in Morton order: `kernels.bake.tile_texel`), −1 for
+    the padding of partial tiles."""
     tile = int(bake_kernels.TILE)
     tiles_x, tiles_y = -(-width // tile), -(-height // tile)
     t = np.arange(tiles_x * tiles_y * tile * tile, dtype=np.int64)
     tile_id, local = np.divmod(t, tile * tile)
-    x = (tile_id % tiles_x) * tile + local % tile
-    y = (tile_id // tiles_x) * tile + local // tile
+    lx, ly = local % tile, local // tile
+    if morton:
+        lx = (local & 1) | ((local >> 1) & 2) | ((local >> 2) & 4)
+        ly = ((local >> 1) & 1) | ((local >> 2) & 2) | ((local >> 3) & 4)
+    x = (tile_id % tiles_x) * tile + lx
+    y = (tile_id // tiles_x) * tile + ly
     keep = (x < width) & (y < height)
     return np.where(keep, y * width + x, -1).astype(np.int32)
 
 
 def bake_rays(low, high_device_mesh, size: int, grid: int, device):
     """Device arrays (origins, directions) of every valid sub-sample of a size² bake, in the
-    order of the baker's sample slots (tiles, then groups of 32 texels, then samples)."""
+    order of the baker's sample slots (`kernels.bake.sample_slot` with the baker's current
+    `SAMPLE_LANES` and `SAMPLE_MORTON`)."""
     config = BakeConfig(size=size, samples=grid, front=FRONT, rear=REAR, device=str(device))
     low_arrays = _low_arrays(low, None, config, device)
     rasterizer = UVRasterizer(low, size, size, grid, device)
     texels = rasterizer.allocate(size)
     rasterizer.rasterize_rows(0, size, texels)
-    order = wp.array(tile_order(size, size), dtype=wp.int32, device=device)
+    lanes = bake_module.SAMPLE_LANES
+    order = wp.array(tile_order(size, size, bake_module.SAMPLE_MORTON), dtype=wp.int32, device=device)
     n_slots = order.shape[0] * grid * grid
     flags = wp.empty(n_slots, dtype=wp.int32, device=device)
-    wp.launch(valid_sample_flags, dim=n_slots, inputs=[texels["face"], order], outputs=[flags], device=device)
+    wp.launch(
+        valid_sample_flags, dim=n_slots, inputs=[texels["face"], lanes, order], outputs=[flags], device=device
+    )
     offsets = wp.empty_like(flags)
     wp.utils.array_scan(flags, offsets, inclusive=False)
     n_valid = int(offsets[-1:].numpy()[0] + flags[-1:].numpy()[0])
@@ -286,6 +299,7 @@ def bake_rays(low, high_device_mesh, size: int, grid: int, device):
         inputs=[
             texels["face"],
             texels["bary"],
+            lanes,
             order,
             offsets,
             flags,
@@ -304,8 +318,6 @@ def bare_rays_seconds(
 ) -> float:
     """Best time of the bare-ray kernel over all the rays. On CPU the launch is split over as
     many threads as the baker uses (Warp CPU launches release the GIL); on CUDA one launch."""
-    import warpbump.bake as bake_module
-
     block_dim = block_dim or bake_module.TRACE_BLOCK_DIM  # the baker's, unless a sweep says
     n_rays = 2 * origins.shape[0]
     t_out = wp.empty(n_rays, dtype=float, device=device)
@@ -358,6 +370,8 @@ def bench_bake(dev, highs, low, sizes, report: Report, peak: PeakMemory, repeat:
             bare_rays = 2 * origins.shape[0]
             if dev.is_cuda and high is highs[0][1] and grid == max(sizes["bake_grids"]):
                 block_sizes(dev, high, low, config, mesh, origins, directions, report)
+            if high is highs[0][1]:
+                layouts(dev, high, low, config, mesh, report)
             del origins, directions
             secs = info["seconds"]
             bake_mrays = info["rays_cast"] / secs["texels"] / 1e6
@@ -389,8 +403,6 @@ def bench_bake(dev, highs, low, sizes, report: Report, peak: PeakMemory, repeat:
 
 def block_sizes(dev, high, low, config, mesh, origins, directions, report: Report) -> None:
     """Texel-kernel and bare-ray times for several CUDA block sizes (tuning rows)."""
-    import warpbump.bake as bake_module
-
     default = bake_module.TRACE_BLOCK_DIM
     try:
         for block in (64, 128, 256, 512):
@@ -412,6 +424,40 @@ def block_sizes(dev, high, low, config, mesh, origins, directions, report: Repor
             )
     finally:
         bake_module.TRACE_BLOCK_DIM = default
+
+
+LAYOUTS = ((1, False), (1, True), (4, False), (4, True), (8, True), (32, False), (32, True))
+
+
+def layouts(dev, high, low, config, mesh, report: Report) -> None:
+    """Texel-kernel times (per kernel) and bare-ray times, both in the same ray order, for
+    several sample layouts (`kernels.bake.SampleOrder`: interleaved lanes, Morton tiles)."""
+    default = bake_module.SAMPLE_LANES, bake_module.SAMPLE_MORTON
+    try:
+        for lanes, morton in LAYOUTS:
+            bake_module.SAMPLE_LANES, bake_module.SAMPLE_MORTON = lanes, morton
+            runs = [bake(high, low, config).info for _ in range(2)]
+            best = min(runs, key=lambda r: r["seconds"]["texels"])
+            origins, directions = bake_rays(low, mesh, config.size, config.samples, dev)
+            bare = bare_rays_seconds(mesh, origins, directions, dev, 3)
+            n_rays = 2 * origins.shape[0]
+            del origins, directions
+            report.emit(
+                section="bake_layout",
+                high_triangles=high.n_faces,
+                spp=config.samples**2,
+                lanes=lanes,
+                morton=morton,
+                default=(lanes, morton) == default,
+                seconds_texel_kernel=round(best["seconds"]["texels"], 4),
+                kernel_seconds={k: round(v, 4) for k, v in best["kernel_seconds"].items()},
+                seconds_bare_rays=round(bare, 4),
+                bake_percent_of_bare=round(
+                    100 * (best["rays_cast"] / best["seconds"]["texels"]) / (n_rays / bare), 1
+                ),
+            )
+    finally:
+        bake_module.SAMPLE_LANES, bake_module.SAMPLE_MORTON = default
 
 
 def bench_bvh(dev, highs, low, sizes, report: Report, peak: PeakMemory, repeat: int) -> None:
@@ -571,6 +617,49 @@ def write_markdown(rows: list[dict], common: dict, path: str, command: str) -> N
             ("peak MiB", lambda r: r["peak_mib"]),
         ],
         "bake",
+    )
+    table(
+        "Bake: per-kernel split and download",
+        [
+            ("high tris", lambda r: f"{r['high_triangles'] / 1e6:.2f} M"),
+            ("spp", lambda r: r["spp"]),
+            ("inputs s", lambda r: r["seconds_inputs"]),
+            (
+                "kernels ms",
+                lambda r: " / ".join(f"{k} {1e3 * v:.1f}" for k, v in r["kernel_seconds"].items()),
+            ),
+            ("finish s", lambda r: r["seconds_finish"]),
+            ("download s", lambda r: r["seconds_download"]),
+            ("bare s", lambda r: r["seconds_bare_rays"]),
+        ],
+        "bake",
+    )
+    table(
+        "Bake: sample layouts (1M triangles)",
+        [
+            ("spp", lambda r: r["spp"]),
+            ("lanes", lambda r: r["lanes"]),
+            ("Morton", lambda r: r["morton"]),
+            ("default", lambda r: "yes" if r["default"] else ""),
+            ("texel kernels s", lambda r: r["seconds_texel_kernel"]),
+            (
+                "kernels ms",
+                lambda r: " / ".join(f"{k} {1e3 * v:.1f}" for k, v in r["kernel_seconds"].items()),
+            ),
+            ("bare s", lambda r: r["seconds_bare_rays"]),
+            ("bake % of bare", lambda r: r["bake_percent_of_bare"]),
+        ],
+        "bake_layout",
+    )
+    table(
+        "Bake: tracing block size (1M triangles)",
+        [
+            ("block", lambda r: r["block_dim"]),
+            ("texel kernels s", lambda r: r.get("seconds_texel_kernel", r.get("error", "—"))),
+            ("trace s", lambda r: r.get("seconds_trace_kernel", "—")),
+            ("bare s", lambda r: r.get("seconds_bare_rays", "—")),
+        ],
+        "bake_block_dim",
     )
     table(
         "Shade",

@@ -25,6 +25,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 import warp as wp
 from bench_all import FRONT, REAR, bake_rays, bare_rays_part_kernel, best_time
 
+import warpbump.bake as bake_module
 from warpbump import _warp, procedural
 from warpbump.atlas import UVRasterizer
 from warpbump.bake import BakeConfig, _face_texel_size, _high_normals, _low_arrays, bake, high_mesh_bvh
@@ -104,25 +105,8 @@ def texel_faces_only_kernel(
 ):
     """The UV-BVH part of `locate_samples_kernel` alone (its candidate count per texel)."""
     i = wp.tid()
-    xy = bk.tile_texel(i, 0, width)
+    xy = bk.tile_texel(i, 0, width, 0)
     counts[i] = raster.texel_faces(uv_mesh, uvs, xy[0], xy[1], width, width).count
-
-
-@wp.kernel
-def texel_major_kernel(
-    n_samples: int,
-    face: wp.array(dtype=wp.int32),
-    bary: wp.array(dtype=wp.vec2f),
-    face_out: wp.array(dtype=wp.int32),
-    bary_out: wp.array(dtype=wp.vec2f),
-):
-    """The baker's sample slots (`sample_slot`: 32 texels interleaved) moved to texel-major order
-    k = texel·S + s, where a warp's 32 rays are the samples of 32/S neighbouring texels."""
-    k = wp.tid()
-    t = k // n_samples
-    s = k - t * n_samples
-    face_out[k] = face[bk.sample_slot(t, s, n_samples)]
-    bary_out[k] = bary[bk.sample_slot(t, s, n_samples)]
 
 
 def download(image: wp.array, dev) -> None:
@@ -203,6 +187,8 @@ def main() -> None:
     origins, directions = bake_rays(low, mesh, size, grid, dev)
     n_rays = 2 * origins.shape[0]
     samples_in = [face, bary, la["positions"], la["ray_normals"]]
+    order = bk.SampleOrder()
+    order.lanes, order.morton = bake_module.SAMPLE_LANES, int(bake_module.SAMPLE_MORTON)
 
     def launch(kernel, dim, inputs, block=None):
         return lambda: wp.launch(kernel, dim=dim, inputs=inputs, device=dev, block_dim=block or 256)
@@ -224,7 +210,7 @@ def main() -> None:
 
     measure(
         "locate",
-        launch(bk.locate_samples_kernel, texels, [uv.bvh_id, uv.uvs, grid, 0, coverage, face, bary]),
+        launch(bk.locate_samples_kernel, texels, [uv.bvh_id, uv.uvs, grid, 0, order, coverage, face, bary]),
         kernel=bk.locate_samples_kernel,
     )
     measure(
@@ -284,6 +270,7 @@ def main() -> None:
             inputs=[
                 grid * grid,
                 0,
+                order,
                 0,
                 face,
                 bary,
@@ -303,6 +290,7 @@ def main() -> None:
     repair_in = [
         grid * grid,
         0,
+        order,
         0,
         repair_count,
         repair_texels,
@@ -326,28 +314,6 @@ def main() -> None:
     ]
     measure("repair", launch(bk.repair_texels_kernel, texels, repair_in), kernel=bk.repair_texels_kernel)
     print(json.dumps({"section": "repair_queue", "texels": int(repair_count.numpy()[0])}), flush=True)
-    face2 = wp.empty_like(face)
-    bary2 = wp.empty_like(bary)
-    wp.launch(texel_major_kernel, dim=n, inputs=[grid * grid, face, bary, face2, bary2], device=dev)
-    trace_in2 = [
-        face2,
-        bary2,
-        la["positions"],
-        la["ray_normals"],
-        mesh.id,
-        FRONT,
-        REAR,
-        ray_face,
-        ray_uv,
-        ray_t,
-    ]
-    measure(
-        "trace_rays_texel_major",
-        launch(bk.trace_rays_kernel, 2 * n, trace_in2, 64),
-        n_rays,
-        bk.trace_rays_kernel,
-        64,
-    )
     if dev.is_cuda:
         download(outs[0], dev)
     print(json.dumps({"section": "done", "valid_samples": origins.shape[0], "samples": n}), flush=True)

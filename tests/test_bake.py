@@ -265,17 +265,40 @@ def test_cage_rays_go_from_cage_to_low(device):
         bake(high, low, BakeConfig(size=16, device=device), cage=bad_cage)
 
 
-def test_same_bytes_for_any_chunking(device):
+@pytest.mark.parametrize(
+    "low",
+    [procedural.plane(1.0, 3), procedural.uv_sphere(0.5, 6, 12)],  # all hits; mostly misses, some hits
+    ids=["plane", "sphere"],
+)
+def test_same_bytes_for_any_chunking_and_sample_layout(device, low, monkeypatch):
+    """Chunks, worker threads and the layout of texels and samples in the launches
+    (`SAMPLE_LANES`, `SAMPLE_MORTON`) change only where work happens, never the result."""
+    import warpbump.bake as bake_module
+
     high, _ = height_field_grid(50, amp=0.03, k=2)
-    low = procedural.uv_sphere(0.5, 6, 12)  # mostly misses, some hits: exercises every path
-    low = procedural.plane(1.0, 3)
+
+    def run(rows, threads, lanes, morton):
+        monkeypatch.setattr(bake_module, "SAMPLE_LANES", lanes)
+        monkeypatch.setattr(bake_module, "SAMPLE_MORTON", morton)
+        config = BakeConfig(
+            size=40, samples=2, device=device, chunk_rows=rows, threads=threads, closest_if_miss=True
+        )
+        return bake(high, low, config)
+
     runs = [
-        bake(high, low, BakeConfig(size=40, samples=2, device=device, chunk_rows=rows, threads=threads))
-        for rows, threads in ((None, None), (1, 2), (7, 1), (40, 1))
+        run(*args)
+        for args in (
+            (None, None, 4, True),
+            (1, 2, 4, True),
+            (7, 1, 1, False),
+            (40, 1, 32, True),
+            (None, 1, 64, False),
+        )
     ]
     for other in runs[1:]:
-        for name in ("normal_tangent", "normal_object", "height", "coverage", "miss"):
+        for name in ("normal_tangent", "normal_object", "height", "coverage", "miss", "fallback"):
             assert getattr(other, name).tobytes() == getattr(runs[0], name).tobytes(), name
+        assert other.info["rays_cast"] == runs[0].info["rays_cast"]
 
 
 @pytest.mark.parametrize(

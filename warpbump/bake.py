@@ -32,6 +32,7 @@ import numpy as np
 import warp as wp
 
 from . import _warp
+from ._transfer import download
 from .atlas import Dilation, UVRasterizer, _check_size, ensure_uvs
 from .kernels import bake as bake_kernels
 from .mesh import Mesh
@@ -52,6 +53,10 @@ DEFAULT_BVH = {False: ("sah", 4), True: ("lbvh", 1)}
 # not compile: Warp's BVH stacks need more than 48 KiB of shared memory per block). Then the
 # per-sample buffers: bytes per sample and the budget of one chunk.
 TRACE_BLOCK_DIM = 64
+# Layout of a chunk's texels and samples (`kernels.bake.SampleOrder`): (texels whose samples
+# are interleaved, Morton order inside a tile). See BENCHMARKS.md (bake layouts).
+SAMPLE_LANES = 4
+SAMPLE_MORTON = True
 SAMPLE_BYTES = 4 + 8 + 2 * (4 + 8 + 4) + 4
 CHUNK_BYTES_CUDA = 1 << 30
 CHUNK_BYTES_CPU = 1 << 26
@@ -212,6 +217,9 @@ def bake(
     chunks = [(r, min(chunk_tiles, tile_rows - r)) for r in range(0, tile_rows, chunk_tiles)]
     local = threading.local()
     stages = _StageTimer(dev)
+    order = bake_kernels.SampleOrder()
+    order.lanes = SAMPLE_LANES
+    order.morton = int(SAMPLE_MORTON)
 
     def run_chunk(chunk: tuple[int, int]) -> int:
         tile_row0, n_tile_rows = chunk
@@ -234,7 +242,7 @@ def bake(
             wp.launch(
                 bake_kernels.locate_samples_kernel,
                 dim=texels,
-                inputs=[uv_layout.bvh_id, uv_layout.uvs, config.samples, tile_row0],
+                inputs=[uv_layout.bvh_id, uv_layout.uvs, config.samples, tile_row0, order],
                 outputs=[out["coverage"], face, bary],
                 device=dev,
             )
@@ -274,6 +282,7 @@ def bake(
                 inputs=[
                     n_samples,
                     tile_row0,
+                    order,
                     int(not fast_path),
                     face,
                     bary,
@@ -293,6 +302,7 @@ def bake(
                 inputs=[
                     n_samples,
                     tile_row0,
+                    order,
                     int(not fast_path),
                     repair_count,
                     repair_texels,
@@ -611,10 +621,10 @@ def _finish(out, config, maps, front, rear, width, height, dev) -> tuple[MapSet,
     }
     wp.synchronize_device(dev)
     t_device = time.perf_counter()
-    host = {k: (v.numpy() if v is not None else None) for k, v in padded.items()}
+    host = {k: (download(v) if v is not None else None) for k, v in padded.items()}
     normal_ts, normal_os, height_map = host["normal_ts"], host["normal_os"], host["height"]
-    coverage = out["coverage"].numpy()
-    status = out["status"].numpy()
+    coverage = download(out["coverage"])
+    status = download(out["status"])
     t_download = time.perf_counter() - t_device
     miss = status == bake_kernels.STATUS_MISS
     fallback = status == bake_kernels.STATUS_FALLBACK

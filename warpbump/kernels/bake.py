@@ -109,26 +109,43 @@ def perpendicular(n: wp.vec3) -> wp.vec3:
     return wp.vec3(1.0 + s * n[0] * n[0] * a, s * b, -s * n[0])
 
 
-# Texels are visited in TILE × TILE blocks, so one GPU warp casts the rays of a compact 8×4
-# patch of the atlas instead of a 32-texel sliver of one row: neighbouring rays visit the same
-# BVH nodes (coherent traversal), whatever the image width.
+# Texels are visited in TILE × TILE blocks (the rays of one GPU warp then come from a compact
+# patch of the atlas instead of a sliver of one row, so they visit the same BVH nodes: coherent
+# traversal, whatever the image width), and inside a tile row by row or in Morton (Z) order.
 TILE = wp.constant(8)
 TILE_TEXELS = wp.constant(64)
+
+
+@wp.struct
+class SampleOrder:
+    """How texels and their samples are laid out in a chunk's launches and buffers (see
+    `tile_texel`, `sample_slot`). Any choice gives the same result; it only moves time between
+    tracing (wants a warp's rays close together) and the per-texel loops (want a warp's loads
+    side by side)."""
+
+    lanes: int  # texels whose samples are interleaved: 1, 2, 4, … 64
+    morton: int  # 1: texels of a tile in Morton order; 0: row by row
+
 
 STATUS_MISS = wp.constant(1)  # covered, every ray missed, no fallback
 STATUS_FALLBACK = wp.constant(2)  # used the closest-point fallback
 
 
 @wp.func
-def tile_texel(i: int, tile_row0: int, width: int) -> wp.vec2i:
+def tile_texel(i: int, tile_row0: int, width: int, morton: int) -> wp.vec2i:
     """(x, y) of the i-th texel of a launch over TILE×TILE tiles starting at tile row
-    `tile_row0` of an image `width` texels wide (x may be ≥ width, y ≥ height: padding)."""
+    `tile_row0` of an image `width` texels wide (x may be ≥ width, y ≥ height: padding). Inside
+    a tile the texels go row by row, or with `morton` in Morton order (x in the even bits of the
+    local index, y in the odd ones: 2×2 quads, then 4×2, 4×4, …)."""
     tiles_x = (width + TILE - 1) // TILE
     tile = i // TILE_TEXELS
     local = i - tile * TILE_TEXELS
-    return wp.vec2i(
-        (tile % tiles_x) * TILE + local % TILE, (tile_row0 + tile // tiles_x) * TILE + local // TILE
-    )
+    lx = local % TILE
+    ly = local // TILE
+    if morton != 0:
+        lx = (local & 1) | ((local >> 1) & 2) | ((local >> 2) & 4)
+        ly = ((local >> 1) & 1) | ((local >> 2) & 2) | ((local >> 3) & 4)
+    return wp.vec2i((tile % tiles_x) * TILE + lx, (tile_row0 + tile // tiles_x) * TILE + ly)
 
 
 @wp.func
@@ -178,19 +195,20 @@ def high_normal(
 #   repair_texels_kernel   (per queued texel) the same, with nudged retries and the closest-point
 #                                       fallback for those samples (rare, so kept out of the rest)
 FACE_NONE = wp.constant(-1)  # sample outside every face, or (results) nothing found
-# Per-sample buffers interleave the samples of SAMPLE_LANES consecutive texels (one GPU warp
-# of the per-texel kernels): lane l reads sample s of its texel next to lane l + 1's, so the
-# per-texel loops over samples load and store whole cache lines.
-SAMPLE_LANES = wp.constant(32)
+# Per-sample buffers interleave the samples of `SampleOrder.lanes` consecutive texels: in the
+# per-texel loops over samples, lane l of a warp loads sample s of its texel next to lane
+# l + 1's (whole sectors instead of scattered words), while the tracing kernel, one ray per
+# slot, still sees the rays of a few neighbouring texels in each warp.
 
 
 @wp.func
-def sample_slot(texel: int, s: int, n_samples: int) -> int:
+def sample_slot(texel: int, s: int, n_samples: int, lanes: int) -> int:
     """Index of sample s of the chunk's `texel`-th texel (tile order) in the per-sample buffers:
-    (texel // 32, s, texel % 32) row-major. A chunk's texel count is a multiple of 64 (whole
-    8×8 tiles), so the slots of a chunk of T texels are exactly 0 … T·n_samples − 1."""
-    group = texel // SAMPLE_LANES
-    return (group * n_samples + s) * SAMPLE_LANES + texel - group * SAMPLE_LANES
+    (texel // lanes, s, texel % lanes) row-major. A chunk's texel count is a multiple of 64
+    (whole 8×8 tiles) and `lanes` divides 64, so the slots of a chunk of T texels are exactly
+    0 … T·n_samples − 1."""
+    group = texel // lanes
+    return (group * n_samples + s) * lanes + texel - group * lanes
 
 
 @wp.kernel
@@ -199,6 +217,7 @@ def locate_samples_kernel(
     uvs: wp.array(dtype=wp.vec2d),
     n_grid: int,
     tile_row0: int,
+    order: SampleOrder,
     coverage: wp.array2d(dtype=wp.uint8),
     sample_face: wp.array(dtype=wp.int32),
     sample_bary: wp.array(dtype=wp.vec2f),
@@ -212,13 +231,13 @@ def locate_samples_kernel(
     i = wp.tid()
     img_h = coverage.shape[0]
     img_w = coverage.shape[1]
-    xy = tile_texel(i, tile_row0, img_w)
+    xy = tile_texel(i, tile_row0, img_w, order.morton)
     x = xy[0]
     y = xy[1]
     n_samples = n_grid * n_grid
     if x >= img_w or y >= img_h:
         for s in range(n_samples):
-            sample_face[sample_slot(i, s, n_samples)] = FACE_NONE
+            sample_face[sample_slot(i, s, n_samples, order.lanes)] = FACE_NONE
         return
     candidates = raster.texel_faces(uv_mesh, uvs, x, y, img_w, img_h)
     n_inside = int(0)
@@ -232,7 +251,7 @@ def locate_samples_kernel(
             b = cover.bary
         if f >= 0:
             n_inside += 1
-        k = sample_slot(i, s, n_samples)
+        k = sample_slot(i, s, n_samples, order.lanes)
         sample_face[k] = f
         sample_bary[k] = b
     cov = int(0)
@@ -244,7 +263,7 @@ def locate_samples_kernel(
             cov = 2
             for s in range(n_samples):
                 p_uv = raster.sample_uv(x, y, s, n_grid, img_w, img_h)
-                k = sample_slot(i, s, n_samples)
+                k = sample_slot(i, s, n_samples, order.lanes)
                 sample_face[k] = border_f
                 sample_bary[k] = raster.border_sample_bary(uvs, border_f, p_uv)
     coverage[y, x] = wp.uint8(cov)
@@ -535,6 +554,7 @@ def sample_rays_cast(sample_rays: wp.array(dtype=wp.int32), per_sample_searches:
 def reduce_texels_kernel(
     n_samples: int,
     tile_row0: int,
+    order: SampleOrder,
     per_sample_searches: int,
     sample_face: wp.array(dtype=wp.int32),
     sample_bary: wp.array(dtype=wp.vec2f),
@@ -566,7 +586,7 @@ def reduce_texels_kernel(
     i = wp.tid()
     img_h = normal_os.shape[0]
     img_w = normal_os.shape[1]
-    xy = tile_texel(i, tile_row0, img_w)
+    xy = tile_texel(i, tile_row0, img_w, order.morton)
     x = xy[0]
     y = xy[1]
     if x >= img_w or y >= img_h:
@@ -574,7 +594,7 @@ def reduce_texels_kernel(
     sums = empty_sums()
     missed = int(0)
     for s in range(n_samples):
-        k = sample_slot(i, s, n_samples)
+        k = sample_slot(i, s, n_samples, order.lanes)
         f = sample_face[k]
         if f < 0:
             continue
@@ -661,6 +681,7 @@ def retry_missed_sample(
 def repair_texels_kernel(
     n_samples: int,
     tile_row0: int,
+    order: SampleOrder,
     per_sample_searches: int,
     repair_count: wp.array(dtype=wp.int32),
     repair_texels: wp.array(dtype=wp.int32),
@@ -701,10 +722,10 @@ def repair_texels_kernel(
         return
     i = repair_texels[j]
     img_w = normal_os.shape[1]
-    xy = tile_texel(i, tile_row0, img_w)
+    xy = tile_texel(i, tile_row0, img_w, order.morton)
     sums = empty_sums()
     for s in range(n_samples):
-        k = sample_slot(i, s, n_samples)
+        k = sample_slot(i, s, n_samples, order.lanes)
         f = sample_face[k]
         if f < 0:
             continue

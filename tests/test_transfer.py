@@ -1,0 +1,34 @@
+"""Device → host copies through pinned staging buffers give exactly `array.numpy()`."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import warp as wp
+
+from warpbump import _transfer
+
+
+@pytest.mark.parametrize(
+    "dtype, shape", [(wp.vec3, (37, 53)), (wp.float32, (301, 7)), (wp.uint8, (1000,)), (wp.int32, (3, 5))]
+)
+def test_download_equals_numpy(device, dtype, shape, monkeypatch, rng):
+    # small staging buffers: many chunks, the last one partial, both buffers in turn
+    monkeypatch.setattr(_transfer, "STAGING_BYTES", 4096)
+    monkeypatch.setattr(_transfer, "_staging", {})
+    inner = getattr(dtype, "_shape_", ())
+    values = rng.integers(0, 250, size=shape + tuple(inner)).astype(
+        wp.dtype_to_numpy(getattr(dtype, "_wp_scalar_type_", dtype))
+    )
+    array = wp.array(values, dtype=dtype, device=device)
+    host = _transfer.download(array)
+    assert host.dtype == values.dtype and host.shape == values.shape
+    assert np.array_equal(host, values) and np.array_equal(host, array.numpy())
+
+
+def test_download_of_empty_and_strided_arrays(device):
+    empty = wp.empty(0, dtype=float, device=device)
+    assert _transfer.download(empty).shape == (0,)
+    a = wp.array(np.arange(20, dtype=np.float32).reshape(4, 5), dtype=float, device=device)
+    column = a[:, 1]  # not contiguous: falls back to numpy()
+    assert np.array_equal(_transfer.download(column), np.arange(20, dtype=np.float32).reshape(4, 5)[:, 1])

@@ -1,0 +1,102 @@
+"""Fast device → host copies of whole Warp arrays (bake results: hundreds of MB at 4096²).
+
+`wp.array.numpy()` on a CUDA array copies into pageable host memory, which the driver stages
+itself at a fraction of the bus speed: 1.3 GB/s for a 192 MiB image on an H200 host, against
+52 GB/s into page-locked (pinned) memory (`scripts/profile_bake.py`, BENCHMARKS.md). Allocating
+pinned memory per copy costs about as much as it saves, so `download` streams an array through
+two small pinned buffers kept for the process, one filling by DMA while the host copies the
+other into the NumPy result (NumPy releases the GIL for such copies, so a few threads share it).
+"""
+
+from __future__ import annotations
+
+import itertools
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import warp as wp
+
+# Bytes of each of the two pinned staging buffers per device, and host threads copying out.
+STAGING_BYTES = 32 << 20
+COPY_THREADS = 4
+
+_lock = threading.Lock()  # the pool and the buffers' creation
+_download_lock = threading.Lock()  # one download at a time uses the buffers
+_staging: dict[str, list[wp.array]] = {}
+_pool: ThreadPoolExecutor | None = None
+
+
+def download(array: wp.array) -> np.ndarray:
+    """A NumPy copy of `array` (the shape and dtype `array.numpy()` gives: vector dtypes add a
+    trailing axis). CPU arrays come back as `array.numpy()` itself; contiguous CUDA arrays go
+    through pinned staging buffers; anything else falls back to `array.numpy()`."""
+    if not array.device.is_cuda or not array.is_contiguous or array.size == 0:
+        return array.numpy()
+    buffers = _staging_buffers(array.device)
+    if buffers is None:
+        return array.numpy()
+    with _download_lock:
+        return _download_staged(array, buffers)
+
+
+def _download_staged(array: wp.array, buffers: list[wp.array]) -> np.ndarray:
+    scalar = getattr(array.dtype, "_wp_scalar_type_", array.dtype)
+    inner = tuple(getattr(array.dtype, "_shape_", ()))
+    out = np.empty(tuple(array.shape) + inner, dtype=wp.dtype_to_numpy(scalar))
+    out_bytes = out.reshape(-1).view(np.uint8)
+    nbytes = out_bytes.size
+    # a byte view of the device array (non-owning; `array` stays referenced until we return)
+    src = wp.array(ptr=array.ptr, dtype=wp.uint8, shape=(nbytes,), device=array.device)
+    stream = wp.get_stream(array.device)
+    chunk = buffers[0].size
+    starts = list(range(0, nbytes, chunk))
+
+    def enqueue(i: int) -> wp.Event:
+        start = starts[i]
+        count = min(chunk, nbytes - start)
+        wp.copy(buffers[i % 2], src, dest_offset=0, src_offset=start, count=count)
+        return stream.record_event()
+
+    pending = enqueue(0)
+    for i, start in enumerate(starts):
+        ready = pending
+        if i + 1 < len(starts):
+            # the other buffer was copied out (synchronously) in the previous iteration
+            pending = enqueue(i + 1)
+        wp.synchronize_event(ready)
+        count = min(chunk, nbytes - start)
+        _copy_out(out_bytes[start : start + count], buffers[i % 2].numpy()[:count])
+    return out
+
+
+def _copy_out(dest: np.ndarray, source: np.ndarray) -> None:
+    """dest[:] = source (1-D uint8), split over the copy threads."""
+    global _pool
+    if _pool is None:
+        with _lock:
+            if _pool is None:
+                _pool = ThreadPoolExecutor(max_workers=COPY_THREADS, thread_name_prefix="warpbump-copy")
+    bounds = np.linspace(0, dest.size, COPY_THREADS + 1).astype(np.int64)
+    parts = [
+        _pool.submit(np.copyto, dest[lo:hi], source[lo:hi])
+        for lo, hi in itertools.pairwise(bounds)
+        if hi > lo
+    ]
+    for part in parts:
+        part.result()
+
+
+def _staging_buffers(device) -> list[wp.array] | None:
+    """The device's two pinned staging buffers (allocated on first use; None where pinned memory
+    cannot be had, e.g. a locked-memory limit)."""
+    key = str(device)
+    with _lock:
+        if key not in _staging:
+            try:
+                _staging[key] = [
+                    wp.empty(STAGING_BYTES, dtype=wp.uint8, device="cpu", pinned=True) for _ in range(2)
+                ]
+            except RuntimeError:
+                _staging[key] = None
+        return _staging[key]
