@@ -320,6 +320,65 @@ def test_texel_location_matches_the_per_sample_rasterizer(device, low, size):
     assert (texels.mask == 2).any() or low.n_faces > 1000
 
 
+@pytest.mark.parametrize("lanes, morton", [(4, True), (1, False), (32, False)])
+@pytest.mark.parametrize(
+    "low, size",
+    [
+        (procedural.uv_sphere(1.0, 8, 16), (37, 29)),  # seams, poles, border texels, partial tiles
+        (procedural.plane(1.0, 2), (24, 24)),  # nearly every texel inside one face: the fast path
+        (procedural.plane(1.0, 40), (16, 16)),  # ~12 faces per texel: past the register capacity
+    ],
+    ids=["sphere", "coarse_plane", "fine_plane"],
+)
+def test_located_samples_are_the_rasterizers_bit_for_bit(device, low, size, lanes, morton):
+    """`locate_samples_kernel` (one UV query per texel, the whole-texel shortcut) gives every
+    sub-sample exactly the rasteriser's face and barycentrics, in any sample layout."""
+    import warp as wp
+
+    from warpbump.kernels import bake as bake_kernels
+
+    width, height = size
+    grid = 2
+    tile = int(bake_kernels.TILE)
+    tiles_x, tiles_y = -(-width // tile), -(-height // tile)
+    texels = tiles_x * tiles_y * tile * tile
+    uv = atlas.UVRasterizer(low, width, height, grid, device)
+    order = bake_kernels.SampleOrder()
+    order.lanes, order.morton = lanes, int(morton)
+    coverage = wp.empty((height, width), dtype=wp.uint8, device=device)
+    face = wp.empty(texels * grid * grid, dtype=wp.int32, device=device)
+    bary = wp.empty(texels * grid * grid, dtype=wp.vec2f, device=device)
+    wp.launch(
+        bake_kernels.locate_samples_kernel,
+        dim=texels,
+        inputs=[uv.bvh_id, uv.uvs, grid, 0, order],
+        outputs=[coverage, face, bary],
+        device=device,
+    )
+    # NumPy: slot of (texel i in tile order, sample s) and the texel's (x, y)
+    i = np.arange(texels)
+    local = i % (tile * tile)
+    lx, ly = local % tile, local // tile
+    if morton:
+        lx = (local & 1) | ((local >> 1) & 2) | ((local >> 2) & 4)
+        ly = ((local >> 1) & 1) | ((local >> 2) & 2) | ((local >> 3) & 4)
+    x = (i // (tile * tile)) % tiles_x * tile + lx
+    y = (i // (tile * tile)) // tiles_x * tile + ly
+    keep = (x < width) & (y < height)
+    s = np.arange(grid * grid)
+    slots = ((i[:, None] // lanes) * grid * grid + s[None, :]) * lanes + (i % lanes)[:, None]
+    texel_map = atlas.rasterize_texels(low, width, height, samples=grid, device=device)
+    got_face = face.numpy()[slots[keep]]
+    got_bary = bary.numpy()[slots[keep]]
+    want_face = texel_map.face[y[keep], x[keep]]
+    want_bary = texel_map.bary[y[keep], x[keep]]
+    assert np.array_equal(got_face, want_face)
+    valid = want_face >= 0
+    assert np.array_equal(got_bary[valid], want_bary[valid])
+    assert np.array_equal(coverage.numpy(), texel_map.mask)
+    assert (face.numpy()[slots[~keep]] == -1).all()
+
+
 def test_fine_and_coarse_low_meshes_of_one_plane_bake_alike(device):
     """A plane tessellated 2×2 or 40×40 is one surface: the baked heights and normals agree,
     whichever path (registers or per-sample queries) located the samples."""

@@ -324,7 +324,6 @@ def bake(
                 outputs=texel_out,
                 device=dev,
             )
-        stages.chunk_done()  # on CUDA: synchronise, so that progress tells the truth
         return min(height, (tile_row0 + n_tile_rows) * tile) - tile_row0 * tile
 
     done = 0
@@ -336,11 +335,22 @@ def bake(
                 if progress:
                     progress(done, height)
     else:
+        # On CUDA the next chunk is queued before waiting for the previous one, so the device
+        # never idles while the host reports progress and launches.
+        in_flight = None  # (event at the end of the last queued chunk, its rows)
         for chunk in chunks:
-            done += run_chunk(chunk)
-            if progress:
-                progress(done, height)
+            rows = run_chunk(chunk)
+            marker = wp.get_stream(dev).record_event() if dev.is_cuda else None
+            if in_flight is not None:
+                done += _wait_for_chunk(*in_flight)
+                if progress:
+                    progress(done, height)
+            in_flight = (marker, rows)
+        done += _wait_for_chunk(*in_flight)
+        if progress:
+            progress(done, height)
     wp.synchronize_device(dev)
+    stages.collect()
     t_trace = time.perf_counter()
     t_texels = t_trace - t_texels
 
@@ -496,6 +506,13 @@ def _chunking(config: BakeConfig, tile_rows: int, samples_per_tile_row: int, dev
     return int(rows), threads
 
 
+def _wait_for_chunk(marker: wp.Event | None, rows: int) -> int:
+    """Wait until the device reaches `marker` (None: nothing to wait for); returns `rows`."""
+    if marker is not None:
+        wp.synchronize_event(marker)
+    return rows
+
+
 class _StageTimer:
     """Device seconds per bake kernel, summed over chunks (CUDA events on a GPU; wall time of the
     synchronous launches on the CPU, summed over worker threads)."""
@@ -521,10 +538,8 @@ class _StageTimer:
         yield
         self._add(name, time.perf_counter() - t)
 
-    def chunk_done(self) -> None:
-        if not self.dev.is_cuda:
-            return
-        wp.synchronize_device(self.dev)
+    def collect(self) -> None:
+        """Add up the CUDA events recorded so far (call once the device is synchronised)."""
         for name, start, end in self._pending:
             self._add(name, wp.get_event_elapsed_time(start, end) / 1000.0)
         self._pending.clear()

@@ -240,6 +240,20 @@ def locate_samples_kernel(
             sample_face[sample_slot(i, s, n_samples, order.lanes)] = FACE_NONE
         return
     candidates = raster.texel_faces(uv_mesh, uvs, x, y, img_w, img_h)
+    if candidates.count == 1:
+        only = candidates.faces[0]
+        if raster.texel_inside_face(uvs, only, x, y, img_w, img_h):
+            # the common case: the whole texel inside its only face, so every sample is in it
+            # (what `cover_texel_sample` would find, without a coverage test per sample)
+            swapped = raster.face_is_clockwise(uvs, only)
+            for s in range(n_samples):
+                k = sample_slot(i, s, n_samples, order.lanes)
+                sample_face[k] = only
+                sample_bary[k] = raster.face_bary(
+                    uvs, only, raster.sample_uv(x, y, s, n_grid, img_w, img_h), swapped
+                )
+            coverage[y, x] = wp.uint8(1)
+            return
     n_inside = int(0)
     for s in range(n_samples):
         f = int(FACE_NONE)

@@ -189,9 +189,7 @@ def sample_in_face(uvs: wp.array(dtype=wp.vec2d), f: int, p: wp.vec2d) -> FaceSa
     fixed-point area contain nothing. The barycentrics are float64."""
     result = FaceSample()
     result.inside = 0
-    c0 = 0
-    c1 = 1
-    c2 = 2
+    swapped = False
     a = to_fixed(uvs[3 * f])
     b = to_fixed(uvs[3 * f + 1])
     c = to_fixed(uvs[3 * f + 2])
@@ -201,25 +199,72 @@ def sample_in_face(uvs: wp.array(dtype=wp.vec2d), f: int, p: wp.vec2d) -> FaceSa
     if area < wp.int64(0):  # clockwise in UV: test the corners in the order (0, 2, 1)
         b = to_fixed(uvs[3 * f + 2])
         c = to_fixed(uvs[3 * f + 1])
-        c1 = 2
-        c2 = 1
+        swapped = True
     q = to_fixed(p)
     wa = fixed_edge_function(b, c, q)
     wb = fixed_edge_function(c, a, q)
     wc = fixed_edge_function(a, b, q)
     if fixed_edge_owns(wa, b, c) and fixed_edge_owns(wb, c, a) and fixed_edge_owns(wc, a, b):
         result.inside = 1
-        # barycentrics in the face's own corner order, from the float64 corners
-        pa = uvs[3 * f + c0]
-        pb = uvs[3 * f + c1]
-        pc = uvs[3 * f + c2]
-        area64 = edge_function(pa, pb, pc)
-        w0 = edge_function(pb, pc, p) / area64
-        w1 = edge_function(pc, pa, p) / area64
-        if c1 == 2:  # corners were (0, 2, 1): corner 1's weight is the third one
-            w1 = edge_function(pa, pb, p) / area64
-        result.bary = wp.vec2f(wp.float32(w0), wp.float32(w1))
+        result.bary = face_bary(uvs, f, p, swapped)
     return result
+
+
+@wp.func
+def face_bary(uvs: wp.array(dtype=wp.vec2d), f: int, p: wp.vec2d, swapped: bool) -> wp.vec2f:
+    """Barycentrics of UV point p in face f, in the face's own corner order, from the float64
+    corners (`swapped`: the face is clockwise in UV, tested in the corner order (0, 2, 1))."""
+    pa = uvs[3 * f]
+    pb = uvs[3 * f + 1]
+    pc = uvs[3 * f + 2]
+    if swapped:
+        pb = uvs[3 * f + 2]
+        pc = uvs[3 * f + 1]
+    area64 = edge_function(pa, pb, pc)
+    w0 = edge_function(pb, pc, p) / area64
+    w1 = edge_function(pc, pa, p) / area64
+    if swapped:  # corners were (0, 2, 1): corner 1's weight is the third one
+        w1 = edge_function(pa, pb, p) / area64
+    return wp.vec2f(wp.float32(w0), wp.float32(w1))
+
+
+@wp.func
+def face_is_clockwise(uvs: wp.array(dtype=wp.vec2d), f: int) -> bool:
+    """Whether face f is clockwise in fixed-point UV (`sample_in_face` then swaps corners 1, 2)."""
+    return fixed_twice_area(uvs, f) < wp.int64(0)
+
+
+@wp.func
+def texel_inside_face(uvs: wp.array(dtype=wp.vec2d), f: int, x: int, y: int, width: int, height: int) -> bool:
+    """Whether the whole square of texel (x, y) lies strictly inside face f in fixed point: then
+    `sample_in_face` puts every sample of the texel in f (snapping is monotone, so a sample's
+    fixed-point position lies in the box of the snapped corners, and edge functions positive at
+    the four corners of a box are positive inside it)."""
+    a = to_fixed(uvs[3 * f])
+    b = to_fixed(uvs[3 * f + 1])
+    c = to_fixed(uvs[3 * f + 2])
+    area = fixed_edge_function(a, b, c)
+    if area == wp.int64(0):
+        return False
+    if area < wp.int64(0):
+        b = to_fixed(uvs[3 * f + 2])
+        c = to_fixed(uvs[3 * f + 1])
+    lo = to_fixed(texel_lo(x, y, width, height))
+    hi = to_fixed(texel_hi(x, y, width, height))
+    for k in range(4):
+        q = lo
+        if k == 1:
+            q = hi
+        elif k == 2:
+            q = wp.vec2l(lo[0], hi[1])
+        elif k == 3:
+            q = wp.vec2l(hi[0], lo[1])
+        zero = wp.int64(0)
+        if fixed_edge_function(b, c, q) <= zero or fixed_edge_function(c, a, q) <= zero:
+            return False
+        if fixed_edge_function(a, b, q) <= zero:
+            return False
+    return True
 
 
 @wp.struct
