@@ -26,7 +26,7 @@ import warp as wp
 from bench_all import FRONT, REAR, bake_rays, bare_rays_part_kernel, best_time
 
 import warpbump.bake as bake_module
-from warpbump import _warp, procedural
+from warpbump import _transfer, _warp, procedural
 from warpbump.atlas import UVRasterizer
 from warpbump.bake import BakeConfig, _face_texel_size, _high_normals, _low_arrays, bake, high_mesh_bvh
 from warpbump.kernels import bake as bk
@@ -127,6 +127,18 @@ def download(image: wp.array, dev) -> None:
     row["host_memcpy_s"] = round(
         best_time(lambda: np.copyto(array, host.numpy().reshape(-1).view(np.float32)), dev, 3), 4
     )
+    row["staged_s"] = round(best_time(lambda: _transfer.download(image), dev, 3), 4)
+    print(json.dumps(row), flush=True)
+
+
+def upload(values: np.ndarray, dev) -> None:
+    """Seconds to bring (N, 3) float64 host values to a device vec3 array: `astype` + `wp.array`
+    (pageable) against `_transfer.upload` (cast on the way through pinned staging)."""
+    row = {"section": "upload", "mib_float32": round(values.size * 4 / 2**20, 1)}
+    row["plain_s"] = round(
+        best_time(lambda: wp.array(values.astype(np.float32), dtype=wp.vec3, device=dev), dev, 3), 4
+    )
+    row["staged_s"] = round(best_time(lambda: _transfer.upload(values, wp.vec3, dev), dev, 3), 4)
     print(json.dumps(row), flush=True)
 
 
@@ -316,6 +328,7 @@ def main() -> None:
     print(json.dumps({"section": "repair_queue", "texels": int(repair_count.numpy()[0])}), flush=True)
     if dev.is_cuda:
         download(outs[0], dev)
+        upload(high.corner_normals.reshape(-1, 3), dev)
     print(json.dumps({"section": "done", "valid_samples": origins.shape[0], "samples": n}), flush=True)
 
 

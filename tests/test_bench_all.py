@@ -21,7 +21,10 @@ def test_bench_all_quick_reports_every_section(tmp_path):
     assert run.returncode == 0, run.stderr[-2000:]
     rows = [json.loads(line) for line in (tmp_path / "bench_all.jsonl").read_text().splitlines()]
     sections = {r["section"] for r in rows}
-    assert {"environment", "inputs", "bake", "shade", "intersect", "bvh", "done"} <= sections
+    assert {"environment", "inputs", "bake", "bake_layout", "shade", "intersect", "bvh", "done"} <= sections
+    layouts = [r for r in rows if r["section"] == "bake_layout"]
+    assert sum(r["default"] for r in layouts) == 2  # the baker's own layout, at each sample count
+    assert all(r["seconds_texel_kernel"] > 0 and r["seconds_bare_rays"] > 0 for r in layouts)
     for row in (r for r in rows if r["section"] == "bake"):
         # the bare kernel casts the same rays as the bake: two per valid sample, no misses here
         assert row["miss_percent"] == 0.0 and row["bare_rays"] == row["rays"] > 0

@@ -32,3 +32,22 @@ def test_download_of_empty_and_strided_arrays(device):
     a = wp.array(np.arange(20, dtype=np.float32).reshape(4, 5), dtype=float, device=device)
     column = a[:, 1]  # not contiguous: falls back to numpy()
     assert np.array_equal(_transfer.download(column), np.arange(20, dtype=np.float32).reshape(4, 5)[:, 1])
+
+
+@pytest.mark.parametrize(
+    "values, dtype",
+    [
+        (np.linspace(-3.0, 7.0, 3 * 1001).reshape(1001, 3), wp.vec3),  # float64 → float32, many chunks
+        (np.arange(-5000, 5000, dtype=np.int64), wp.int32),
+        (np.arange(12, dtype=np.float32).reshape(2, 3, 2), wp.vec2),
+    ],
+    ids=["vec3_from_float64", "int32_from_int64", "vec2_2d"],
+)
+def test_upload_equals_a_plain_array(device, values, dtype, monkeypatch):
+    monkeypatch.setattr(_transfer, "STAGING_BYTES", 4096)
+    monkeypatch.setattr(_transfer, "_staging", {})
+    scalar = np.dtype(wp.dtype_to_numpy(getattr(dtype, "_wp_scalar_type_", dtype)))
+    got = _transfer.upload(values, dtype, device)
+    want = wp.array(values.astype(scalar), dtype=dtype, device=device)
+    assert got.shape == want.shape and got.dtype == want.dtype
+    assert np.array_equal(got.numpy(), want.numpy())

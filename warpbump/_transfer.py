@@ -1,4 +1,4 @@
-"""Fast device → host copies of whole Warp arrays (bake results: hundreds of MB at 4096²).
+"""Fast host ↔ device copies of whole arrays (bake inputs and results: hundreds of MB).
 
 `wp.array.numpy()` on a CUDA array copies into pageable host memory, which the driver stages
 itself at a fraction of the bus speed: 1.3 GB/s for a 192 MiB image on an H200 host, against
@@ -6,6 +6,8 @@ itself at a fraction of the bus speed: 1.3 GB/s for a 192 MiB image on an H200 h
 pinned memory per copy costs about as much as it saves, so `download` streams an array through
 two small pinned buffers kept for the process, one filling by DMA while the host copies the
 other into the NumPy result (NumPy releases the GIL for such copies, so a few threads share it).
+`upload` is the same in the other direction, converting to the device dtype on the way (float64
+meshes become float32 without a full-size temporary).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ STAGING_BYTES = 32 << 20
 COPY_THREADS = 4
 
 _lock = threading.Lock()  # the pool and the buffers' creation
-_download_lock = threading.Lock()  # one download at a time uses the buffers
+_download_lock = threading.Lock()  # one transfer at a time uses the buffers
 _staging: dict[str, list[wp.array]] = {}
 _pool: ThreadPoolExecutor | None = None
 
@@ -70,8 +72,40 @@ def _download_staged(array: wp.array, buffers: list[wp.array]) -> np.ndarray:
     return out
 
 
+def upload(values: np.ndarray, dtype, device) -> wp.array:
+    """`wp.array(values, dtype=dtype, device=device)` for C-contiguous `values` whose trailing
+    axis matches a vector dtype (e.g. (N, 3) float64 → vec3 float32), converted to the dtype's
+    scalar type as it streams through the pinned staging buffers on CUDA."""
+    device = wp.get_device(device)
+    scalar = getattr(dtype, "_wp_scalar_type_", dtype)
+    target = np.dtype(wp.dtype_to_numpy(scalar))
+    inner = tuple(getattr(dtype, "_shape_", ()))
+    shape = values.shape[: values.ndim - len(inner)] if inner else values.shape
+    buffers = _staging_buffers(device) if device.is_cuda and values.size else None
+    if buffers is None:
+        return wp.array(np.ascontiguousarray(values, dtype=target), dtype=dtype, device=device)
+    flat = np.ascontiguousarray(values).reshape(-1)
+    array = wp.empty(shape, dtype=dtype, device=device)
+    with _download_lock:
+        dest = wp.array(ptr=array.ptr, dtype=wp.uint8, shape=(flat.size * target.itemsize,), device=device)
+        stream = wp.get_stream(device)
+        per_chunk = buffers[0].size // target.itemsize
+        in_use: list[wp.Event | None] = [None, None]  # last copy out of each buffer
+        for i, start in enumerate(range(0, flat.size, per_chunk)):
+            count = min(per_chunk, flat.size - start)
+            buffer = buffers[i % 2]
+            if in_use[i % 2] is not None:
+                wp.synchronize_event(in_use[i % 2])
+            _copy_out(buffer.numpy()[: count * target.itemsize].view(target), flat[start : start + count])
+            nbytes = count * target.itemsize
+            wp.copy(dest, buffer, dest_offset=start * target.itemsize, src_offset=0, count=nbytes)
+            in_use[i % 2] = stream.record_event()
+        wp.synchronize_stream(stream)
+    return array
+
+
 def _copy_out(dest: np.ndarray, source: np.ndarray) -> None:
-    """dest[:] = source (1-D uint8), split over the copy threads."""
+    """dest[:] = source (1-D, cast to dest's dtype), split over the copy threads."""
     global _pool
     if _pool is None:
         with _lock:
@@ -79,7 +113,7 @@ def _copy_out(dest: np.ndarray, source: np.ndarray) -> None:
                 _pool = ThreadPoolExecutor(max_workers=COPY_THREADS, thread_name_prefix="warpbump-copy")
     bounds = np.linspace(0, dest.size, COPY_THREADS + 1).astype(np.int64)
     parts = [
-        _pool.submit(np.copyto, dest[lo:hi], source[lo:hi])
+        _pool.submit(np.copyto, dest[lo:hi], source[lo:hi], casting="same_kind")
         for lo, hi in itertools.pairwise(bounds)
         if hi > lo
     ]

@@ -32,7 +32,7 @@ import numpy as np
 import warp as wp
 
 from . import _warp
-from ._transfer import download
+from ._transfer import download, upload
 from .atlas import Dilation, UVRasterizer, _check_size, ensure_uvs
 from .kernels import bake as bake_kernels
 from .mesh import Mesh
@@ -188,7 +188,7 @@ def bake(
     low_arrays = _low_arrays(low, cage, config, dev)
     high_bvh = high_mesh_bvh(high, config, dev)
     high_normals = _high_normals(high, config.high_normals)
-    high_normals_wp = wp.array(high_normals.reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=dev)
+    high_normals_wp = upload(high_normals.reshape(-1, 3), wp.vec3, dev)
     wp.synchronize_device(dev)
     t_inputs = time.perf_counter()
 
@@ -404,8 +404,8 @@ def high_mesh_bvh(high: Mesh, config: BakeConfig, device) -> wp.Mesh:
     dev = _warp.resolve_device(device)
     constructor = config.bvh_constructor or DEFAULT_BVH[dev.is_cuda][0]
     leaf = DEFAULT_BVH[dev.is_cuda][1] if config.bvh_leaf_size is None else config.bvh_leaf_size
-    points = wp.array(high.positions.astype(np.float32), dtype=wp.vec3, device=dev)
-    indices = wp.array(high.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev)
+    points = upload(high.positions, wp.vec3, dev)
+    indices = upload(high.faces.reshape(-1), wp.int32, dev)
     mesh, mesh.constructor_name = _warp.build_mesh(points, indices, constructor=constructor, leaf_size=leaf)
     mesh.leaf_size = leaf
     return mesh
