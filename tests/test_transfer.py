@@ -16,6 +16,7 @@ def test_download_equals_numpy(device, dtype, shape, monkeypatch, rng):
     # small staging buffers: many chunks, the last one partial, both buffers in turn
     monkeypatch.setattr(_transfer, "STAGING_BYTES", 4096)
     monkeypatch.setattr(_transfer, "_staging", {})
+    monkeypatch.setattr(_transfer, "STAGE_CPU_FOR_TESTS", True)
     inner = getattr(dtype, "_shape_", ())
     values = rng.integers(0, 250, size=shape + tuple(inner)).astype(
         wp.dtype_to_numpy(getattr(dtype, "_wp_scalar_type_", dtype))
@@ -26,7 +27,8 @@ def test_download_equals_numpy(device, dtype, shape, monkeypatch, rng):
     assert np.array_equal(host, values) and np.array_equal(host, array.numpy())
 
 
-def test_download_of_empty_and_strided_arrays(device):
+def test_download_of_empty_and_strided_arrays(device, monkeypatch):
+    monkeypatch.setattr(_transfer, "STAGE_CPU_FOR_TESTS", True)
     empty = wp.empty(0, dtype=float, device=device)
     assert _transfer.download(empty).shape == (0,)
     a = wp.array(np.arange(20, dtype=np.float32).reshape(4, 5), dtype=float, device=device)
@@ -46,6 +48,7 @@ def test_download_of_empty_and_strided_arrays(device):
 def test_upload_equals_a_plain_array(device, values, dtype, monkeypatch):
     monkeypatch.setattr(_transfer, "STAGING_BYTES", 4096)
     monkeypatch.setattr(_transfer, "_staging", {})
+    monkeypatch.setattr(_transfer, "STAGE_CPU_FOR_TESTS", True)
     scalar = np.dtype(wp.dtype_to_numpy(getattr(dtype, "_wp_scalar_type_", dtype)))
     got = _transfer.upload(values, dtype, device)
     want = wp.array(values.astype(scalar), dtype=dtype, device=device)

@@ -22,6 +22,9 @@ import warp as wp
 # Bytes of each of the two pinned staging buffers per device, and host threads copying out.
 STAGING_BYTES = 32 << 20
 COPY_THREADS = 4
+# Tests set this to run the staged path on CPU arrays too (plain buffers, no events), so that
+# its chunking is checked on machines without a GPU.
+STAGE_CPU_FOR_TESTS = False
 
 _lock = threading.Lock()  # the pool and the buffers' creation
 _download_lock = threading.Lock()  # one transfer at a time uses the buffers
@@ -33,7 +36,7 @@ def download(array: wp.array) -> np.ndarray:
     """A NumPy copy of `array` (the shape and dtype `array.numpy()` gives: vector dtypes add a
     trailing axis). CPU arrays come back as `array.numpy()` itself; contiguous CUDA arrays go
     through pinned staging buffers; anything else falls back to `array.numpy()`."""
-    if not array.device.is_cuda or not array.is_contiguous or array.size == 0:
+    if not _stages(array.device) or not array.is_contiguous or array.size == 0:
         return array.numpy()
     buffers = _staging_buffers(array.device)
     if buffers is None:
@@ -50,15 +53,14 @@ def _download_staged(array: wp.array, buffers: list[wp.array]) -> np.ndarray:
     nbytes = out_bytes.size
     # a byte view of the device array (non-owning; `array` stays referenced until we return)
     src = wp.array(ptr=array.ptr, dtype=wp.uint8, shape=(nbytes,), device=array.device)
-    stream = wp.get_stream(array.device)
     chunk = buffers[0].size
     starts = list(range(0, nbytes, chunk))
 
-    def enqueue(i: int) -> wp.Event:
+    def enqueue(i: int) -> wp.Event | None:
         start = starts[i]
         count = min(chunk, nbytes - start)
         wp.copy(buffers[i % 2], src, dest_offset=0, src_offset=start, count=count)
-        return stream.record_event()
+        return _mark(array.device)
 
     pending = enqueue(0)
     for i, start in enumerate(starts):
@@ -66,7 +68,7 @@ def _download_staged(array: wp.array, buffers: list[wp.array]) -> np.ndarray:
         if i + 1 < len(starts):
             # the other buffer was copied out (synchronously) in the previous iteration
             pending = enqueue(i + 1)
-        wp.synchronize_event(ready)
+        _wait(ready)
         count = min(chunk, nbytes - start)
         _copy_out(out_bytes[start : start + count], buffers[i % 2].numpy()[:count])
     return out
@@ -81,27 +83,40 @@ def upload(values: np.ndarray, dtype, device) -> wp.array:
     target = np.dtype(wp.dtype_to_numpy(scalar))
     inner = tuple(getattr(dtype, "_shape_", ()))
     shape = values.shape[: values.ndim - len(inner)] if inner else values.shape
-    buffers = _staging_buffers(device) if device.is_cuda and values.size else None
+    buffers = _staging_buffers(device) if _stages(device) and values.size else None
     if buffers is None:
         return wp.array(np.ascontiguousarray(values, dtype=target), dtype=dtype, device=device)
     flat = np.ascontiguousarray(values).reshape(-1)
     array = wp.empty(shape, dtype=dtype, device=device)
     with _download_lock:
         dest = wp.array(ptr=array.ptr, dtype=wp.uint8, shape=(flat.size * target.itemsize,), device=device)
-        stream = wp.get_stream(device)
         per_chunk = buffers[0].size // target.itemsize
         in_use: list[wp.Event | None] = [None, None]  # last copy out of each buffer
         for i, start in enumerate(range(0, flat.size, per_chunk)):
             count = min(per_chunk, flat.size - start)
             buffer = buffers[i % 2]
-            if in_use[i % 2] is not None:
-                wp.synchronize_event(in_use[i % 2])
+            _wait(in_use[i % 2])
             _copy_out(buffer.numpy()[: count * target.itemsize].view(target), flat[start : start + count])
             nbytes = count * target.itemsize
             wp.copy(dest, buffer, dest_offset=start * target.itemsize, src_offset=0, count=nbytes)
-            in_use[i % 2] = stream.record_event()
-        wp.synchronize_stream(stream)
+            in_use[i % 2] = _mark(device)
+        _wait(in_use[0])
+        _wait(in_use[1])
     return array
+
+
+def _stages(device) -> bool:
+    return device.is_cuda or STAGE_CPU_FOR_TESTS
+
+
+def _mark(device) -> wp.Event | None:
+    """An event at the current end of the device's stream (None on the CPU: copies are done)."""
+    return wp.get_stream(device).record_event() if device.is_cuda else None
+
+
+def _wait(event: wp.Event | None) -> None:
+    if event is not None:
+        wp.synchronize_event(event)
 
 
 def _copy_out(dest: np.ndarray, source: np.ndarray) -> None:
@@ -129,7 +144,8 @@ def _staging_buffers(device) -> list[wp.array] | None:
         if key not in _staging:
             try:
                 _staging[key] = [
-                    wp.empty(STAGING_BYTES, dtype=wp.uint8, device="cpu", pinned=True) for _ in range(2)
+                    wp.empty(STAGING_BYTES, dtype=wp.uint8, device="cpu", pinned=device.is_cuda)
+                    for _ in range(2)
                 ]
             except RuntimeError:
                 _staging[key] = None
