@@ -4,7 +4,7 @@
 # ../shared/gpu/pack-warp.sh. Writes into $OUT: device.txt, bench_all.{jsonl,md,log},
 # profile_bake.jsonl, pytest.txt.
 #   bash scripts/gpu_session.sh                    # benchmarks, bake profile, CUDA tests
-#   bash scripts/gpu_session.sh bench tests        # any of: bench profile tests
+#   bash scripts/gpu_session.sh bench tests        # any of: bench profile ncu tests
 #   BENCH_ONLY="bake shade" bash scripts/gpu_session.sh bench   # some bench_all sections
 set -u
 steps=${*:-bench profile tests}
@@ -26,10 +26,19 @@ for step in $steps; do
         timeout "${PROFILE_TIMEOUT:-180}" python3 scripts/profile_bake.py --device cuda:0 > "$out/profile_bake.jsonl" 2>&1
         echo "profile rc=$?" >> "$out/profile_bake.jsonl"
         cat "$out/profile_bake.jsonl" ;;
+    ncu)
+        # Nsight Compute on the locate and tracing kernels (where the GPU machine has ncu and
+        # lets it read the performance counters): throughput, occupancy, launch statistics.
+        timeout "${NCU_TIMEOUT:-150}" ncu --section SpeedOfLight --section Occupancy --section LaunchStats \
+            --section MemoryWorkloadAnalysis -k "regex:locate_samples|trace_rays_kernel|bare_rays_part" -c 6 \
+            python3 scripts/profile_bake.py --device cuda:0 --size 2048 --no-bake --repeat 1 > "$out/ncu.txt" 2>&1
+        echo "ncu rc=$?" >> "$out/ncu.txt"
+        grep -E "rc=|==PROF==|==ERROR==|Duration|Throughput|Occupancy|Registers|Block Limit|Waves|  [a-z_]+_kernel" \
+            "$out/ncu.txt" | head -n 120 ;;
     tests)
         timeout "${TEST_TIMEOUT:-400}" python3 -m pytest -q -p no:cacheprovider -ra -k cuda tests > "$out/pytest.txt" 2>&1
         echo "pytest rc=$?" >> "$out/pytest.txt"
         tail -n 30 "$out/pytest.txt" ;;
-    *) echo "unknown step: $step (bench, profile, tests)" ;;
+    *) echo "unknown step: $step (bench, profile, ncu, tests)" ;;
     esac
 done

@@ -142,12 +142,31 @@ def upload(values: np.ndarray, dev) -> None:
     print(json.dumps(row), flush=True)
 
 
+def bake_once(high, low, config: BakeConfig, dev) -> None:
+    """The whole bake (after a small warm-up one): its stage and kernel seconds."""
+    bake(high, low, BakeConfig(size=64, samples=config.samples, front=FRONT, rear=REAR, device=str(dev)))
+    t = time.perf_counter()
+    info = bake(high, low, config).info
+    row = {
+        "section": "bake",
+        "wall": round(time.perf_counter() - t, 4),
+        "seconds": {k: round(v, 4) for k, v in info["seconds"].items()},
+        "kernel_seconds": {k: round(v, 4) for k, v in info["kernel_seconds"].items()},
+        "download_seconds": round(info["download_seconds"], 4),
+        "rays": info["rays_cast"],
+        "chunks": info["chunks"],
+    }
+    print(json.dumps(row), flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--device", default=None)
     ap.add_argument("--size", type=int, default=4096)
     ap.add_argument("--grid", type=int, default=4)
     ap.add_argument("--rings", type=int, default=512)
+    ap.add_argument("--repeat", type=int, default=3, help="timed runs per kernel (after a warm-up)")
+    ap.add_argument("--no-bake", action="store_true", help="skip the whole bake (e.g. under ncu)")
     args = ap.parse_args()
     _warp.init()
     dev = _warp.resolve_device(args.device)
@@ -158,22 +177,8 @@ def main() -> None:
     low = procedural.uv_sphere(1.0, 16, 32)
     high = procedural.bumpy_sphere(args.rings, 2 * args.rings)
     config = BakeConfig(size=size, samples=grid, front=FRONT, rear=REAR, device=str(dev))
-    bake(high, low, BakeConfig(size=64, samples=grid, front=FRONT, rear=REAR, device=str(dev)))
-    t = time.perf_counter()
-    info = bake(high, low, config).info
-    print(
-        json.dumps(
-            {
-                "section": "bake",
-                "wall": round(time.perf_counter() - t, 4),
-                "seconds": {k: round(v, 4) for k, v in info["seconds"].items()},
-                "kernel_seconds": {k: round(v, 4) for k, v in info["kernel_seconds"].items()},
-                "rays": info["rays_cast"],
-                "chunks": info["chunks"],
-            }
-        ),
-        flush=True,
-    )
+    if not args.no_bake:
+        bake_once(high, low, config, dev)
 
     mesh = high_mesh_bvh(high, config, dev)
     la = _low_arrays(low, None, config, dev)
@@ -206,9 +211,10 @@ def main() -> None:
         return lambda: wp.launch(kernel, dim=dim, inputs=inputs, device=dev, block_dim=block or 256)
 
     rows = []
+    repeat = args.repeat
 
     def measure(name, fn, rays=None, kernel=None, block=256):
-        sec = best_time(fn, dev, 3)
+        sec = best_time(fn, dev, repeat)
         row = {"section": "kernel", "name": name, "block": block, "seconds": round(sec, 5)}
         if rays:
             row["mrays_per_s"] = round(rays / sec / 1e6, 1)
