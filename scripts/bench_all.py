@@ -346,7 +346,9 @@ def bare_rays_seconds(
 
 
 # ------------------------------------------------------------------------------ sections
-def bench_bake(dev, highs, low, sizes, report: Report, peak: PeakMemory, repeat: int) -> None:
+def bench_bake(
+    dev, highs, low, sizes, report: Report, peak: PeakMemory, repeat: int, sweep_layouts: bool
+) -> None:
     size = sizes["bake_size"]
     bake(highs[0][1], low, BakeConfig(size=64, samples=2, front=FRONT, rear=REAR, device=str(dev)))  # compile
     for _rings, high in highs:
@@ -370,7 +372,7 @@ def bench_bake(dev, highs, low, sizes, report: Report, peak: PeakMemory, repeat:
             bare_rays = 2 * origins.shape[0]
             if dev.is_cuda and high is highs[0][1] and grid == max(sizes["bake_grids"]):
                 block_sizes(dev, high, low, config, mesh, origins, directions, report)
-            if high is highs[0][1]:
+            if sweep_layouts and high is highs[0][1]:
                 layouts(dev, high, low, config, mesh, report)
             del origins, directions
             secs = info["seconds"]
@@ -748,7 +750,8 @@ def main() -> None:
     low = procedural.uv_sphere(1.0, 16, 32)
     highs = high_meshes(sizes["high_rings"], report) if set(sections) & {"bake", "intersect", "bvh"} else []
     if "bake" in sections:
-        bench_bake(dev, highs, low, sizes, report, peak, args.repeat)
+        # the layout sweep: on GPUs (where it matters), and in the smoke run so that it runs here
+        bench_bake(dev, highs, low, sizes, report, peak, args.repeat, dev.is_cuda or args.quick)
     if "shade" in sections:
         bench_shade(dev, sizes, report, peak, args.repeat)
     if "intersect" in sections:
