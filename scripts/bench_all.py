@@ -404,8 +404,9 @@ def bench_bake(
 
 
 def block_sizes(dev, high, low, config, mesh, origins, directions, report: Report) -> None:
-    """Texel-kernel and bare-ray times for several CUDA block sizes (tuning rows)."""
-    default = bake_module.TRACE_BLOCK_DIM
+    """Texel-kernel and bare-ray times for several CUDA block sizes of the tracing kernel, then
+    of the per-texel kernels (tuning rows)."""
+    default = bake_module.TRACE_BLOCK_DIM, bake_module.TEXEL_BLOCK_DIM
     try:
         for block in (64, 128, 256, 512):
             bake_module.TRACE_BLOCK_DIM = block
@@ -424,8 +425,21 @@ def block_sizes(dev, high, low, config, mesh, origins, directions, report: Repor
                 seconds_trace_kernel=round(min(r["kernel_seconds"]["trace"] for r in runs), 4),
                 seconds_bare_rays=round(bare, 4),
             )
+        bake_module.TRACE_BLOCK_DIM = default[0]
+        for block in (64, 128, 256):
+            bake_module.TEXEL_BLOCK_DIM = block
+            runs = [bake(high, low, config).info for _ in range(2)]
+            best = min(runs, key=lambda r: r["seconds"]["texels"])
+            report.emit(
+                section="bake_texel_block_dim",
+                high_triangles=high.n_faces,
+                spp=config.samples**2,
+                block_dim=block,
+                seconds_texel_kernel=round(best["seconds"]["texels"], 4),
+                kernel_seconds={k: round(v, 4) for k, v in best["kernel_seconds"].items()},
+            )
     finally:
-        bake_module.TRACE_BLOCK_DIM = default
+        bake_module.TRACE_BLOCK_DIM, bake_module.TEXEL_BLOCK_DIM = default
 
 
 LAYOUTS = ((1, False), (1, True), (4, False), (4, True), (8, True), (32, False), (32, True))
@@ -662,6 +676,18 @@ def write_markdown(rows: list[dict], common: dict, path: str, command: str) -> N
             ("bare s", lambda r: r.get("seconds_bare_rays", "—")),
         ],
         "bake_block_dim",
+    )
+    table(
+        "Bake: per-texel kernels' block size (1M triangles)",
+        [
+            ("block", lambda r: r["block_dim"]),
+            ("texel kernels s", lambda r: r["seconds_texel_kernel"]),
+            (
+                "kernels ms",
+                lambda r: " / ".join(f"{k} {1e3 * v:.1f}" for k, v in r["kernel_seconds"].items()),
+            ),
+        ],
+        "bake_texel_block_dim",
     )
     table(
         "Shade",

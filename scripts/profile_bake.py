@@ -208,12 +208,15 @@ def main() -> None:
     order.lanes, order.morton = bake_module.SAMPLE_LANES, int(bake_module.SAMPLE_MORTON)
 
     def launch(kernel, dim, inputs, block=None):
-        return lambda: wp.launch(kernel, dim=dim, inputs=inputs, device=dev, block_dim=block or 256)
+        return lambda: wp.launch(
+            kernel, dim=dim, inputs=inputs, device=dev, block_dim=block or bake_module.TEXEL_BLOCK_DIM
+        )
 
     rows = []
     repeat = args.repeat
 
-    def measure(name, fn, rays=None, kernel=None, block=256):
+    def measure(name, fn, rays=None, kernel=None, block=None):
+        block = block or bake_module.TEXEL_BLOCK_DIM
         sec = best_time(fn, dev, repeat)
         row = {"section": "kernel", "name": name, "block": block, "seconds": round(sec, 5)}
         if rays:
@@ -302,6 +305,7 @@ def main() -> None:
             ],
             outputs=[*outs, repair_count, repair_texels],
             device=dev,
+            block_dim=bake_module.TEXEL_BLOCK_DIM,
         )
 
     measure("reduce", reduce, kernel=bk.reduce_texels_kernel)

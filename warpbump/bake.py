@@ -53,6 +53,10 @@ DEFAULT_BVH = {False: ("sah", 4), True: ("lbvh", 1)}
 # not compile: Warp's BVH stacks need more than 48 KiB of shared memory per block). Then the
 # per-sample buffers: bytes per sample and the budget of one chunk.
 TRACE_BLOCK_DIM = 64
+# CUDA threads per block of the per-texel kernels (locate, reduce). Locating needs 128 registers
+# and a BVH stack per thread, so an SM holds few threads of it; small blocks keep a block's slow
+# texels (many faces, borders) from holding up the rest (BENCHMARKS.md, block sizes).
+TEXEL_BLOCK_DIM = 64
 # Layout of a chunk's texels and samples (`kernels.bake.SampleOrder`): (texels whose samples
 # are interleaved, Morton order inside a tile). See BENCHMARKS.md (bake layouts).
 SAMPLE_LANES = 4
@@ -245,6 +249,7 @@ def bake(
                 inputs=[uv_layout.bvh_id, uv_layout.uvs, config.samples, tile_row0, order],
                 outputs=[out["coverage"], face, bary],
                 device=dev,
+                block_dim=TEXEL_BLOCK_DIM,
             )
         with stages.time("trace"):
             if fast_path:
@@ -294,6 +299,7 @@ def bake(
                 ],
                 outputs=[*texel_out, repair_count, repair_texels],
                 device=dev,
+                block_dim=TEXEL_BLOCK_DIM,
             )
         with stages.time("repair"):
             wp.launch(

@@ -188,7 +188,6 @@ def check_self_intersections(
     import warp as wp
 
     from . import _warp
-    from ._transfer import upload
     from .kernels import intersect as kern
 
     dev = _warp.resolve_device(device)
@@ -197,16 +196,11 @@ def check_self_intersections(
     n_points = mesh.n_vertices
 
     with wp.ScopedDevice(dev):
-        # upload: zero-copy views on the CPU; on CUDA through pinned staging (`_transfer`)
-        def to_device(values: np.ndarray, dtype) -> wp.array:
-            if dev.is_cuda:
-                return upload(values, dtype, dev)
-            return wp.array(values, dtype=dtype, copy=False)
-
-        points = to_device(mesh.positions, wp.vec3d)
-        faces64 = to_device(mesh.faces, wp.vec3l)
+        # upload: zero-copy views on the CPU, one host→device copy each on CUDA
+        points = wp.array(mesh.positions, dtype=wp.vec3d, copy=False)
+        faces64 = wp.array(mesh.faces, dtype=wp.vec3l, copy=False)
         if reference is not None:
-            ref_points = to_device(reference.positions, wp.vec3d)
+            ref_points = wp.array(reference.positions, dtype=wp.vec3d, copy=False)
         else:
             ref_points = points
         wp.synchronize_device(dev)

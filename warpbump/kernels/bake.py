@@ -245,13 +245,11 @@ def locate_samples_kernel(
         if raster.texel_inside_face(uvs, only, x, y, img_w, img_h):
             # the common case: the whole texel inside its only face, so every sample is in it
             # (what `cover_texel_sample` would find, without a coverage test per sample)
-            swapped = raster.face_is_clockwise(uvs, only)
+            corners = raster.face_corners(uvs, only, raster.face_is_clockwise(uvs, only))
             for s in range(n_samples):
                 k = sample_slot(i, s, n_samples, order.lanes)
                 sample_face[k] = only
-                sample_bary[k] = raster.face_bary(
-                    uvs, only, raster.sample_uv(x, y, s, n_grid, img_w, img_h), swapped
-                )
+                sample_bary[k] = raster.corner_bary(corners, raster.sample_uv(x, y, s, n_grid, img_w, img_h))
             coverage[y, x] = wp.uint8(1)
             return
     n_inside = int(0)

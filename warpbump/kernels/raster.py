@@ -24,12 +24,21 @@ QUERY_PAD = 1.0e-6
 
 
 @wp.func
+def divide_by_count(a: wp.float64, n: int) -> wp.float64:
+    """a / n, as a multiplication where n is a power of two (then exactly the same value, and
+    much cheaper than a float64 division on a GPU)."""
+    if (n & (n - 1)) == 0:
+        return a * (wp.float64(1.0) / wp.float64(n))
+    return a / wp.float64(n)
+
+
+@wp.func
 def sample_uv(x: int, y: int, s: int, n: int, width: int, height: int) -> wp.vec2d:
     """UV (float64) of sub-sample `s` of an n×n grid in texel (x, y) of a width×height image."""
     i = s % n
     j = s // n
-    fx = (wp.float64(x) + (wp.float64(i) + wp.float64(0.5)) / wp.float64(n)) / wp.float64(width)
-    fy = (wp.float64(y) + (wp.float64(j) + wp.float64(0.5)) / wp.float64(n)) / wp.float64(height)
+    fx = divide_by_count(wp.float64(x) + divide_by_count(wp.float64(i) + wp.float64(0.5), n), width)
+    fy = divide_by_count(wp.float64(y) + divide_by_count(wp.float64(j) + wp.float64(0.5), n), height)
     return wp.vec2d(fx, wp.float64(1.0) - fy)
 
 
@@ -210,22 +219,49 @@ def sample_in_face(uvs: wp.array(dtype=wp.vec2d), f: int, p: wp.vec2d) -> FaceSa
     return result
 
 
+@wp.struct
+class FaceCorners:
+    """A face's float64 UV corners in its test order (see `sample_in_face`) and the reciprocal
+    of twice its signed area: what barycentrics at any point of it need."""
+
+    a: wp.vec2d
+    b: wp.vec2d
+    c: wp.vec2d
+    inv_area: wp.float64
+    swapped: int
+
+
+@wp.func
+def face_corners(uvs: wp.array(dtype=wp.vec2d), f: int, swapped: bool) -> FaceCorners:
+    """`FaceCorners` of face f (`swapped`: clockwise in UV, tested in corner order (0, 2, 1))."""
+    corners = FaceCorners()
+    corners.a = uvs[3 * f]
+    corners.b = uvs[3 * f + 1]
+    corners.c = uvs[3 * f + 2]
+    corners.swapped = 0
+    if swapped:
+        corners.b = uvs[3 * f + 2]
+        corners.c = uvs[3 * f + 1]
+        corners.swapped = 1
+    corners.inv_area = wp.float64(1.0) / edge_function(corners.a, corners.b, corners.c)
+    return corners
+
+
+@wp.func
+def corner_bary(corners: FaceCorners, p: wp.vec2d) -> wp.vec2f:
+    """Barycentrics of UV point p in the face, in the face's own corner order (float64, then
+    rounded to float32)."""
+    w0 = edge_function(corners.b, corners.c, p) * corners.inv_area
+    w1 = edge_function(corners.c, corners.a, p) * corners.inv_area
+    if corners.swapped != 0:  # corners were (0, 2, 1): corner 1's weight is the third one
+        w1 = edge_function(corners.a, corners.b, p) * corners.inv_area
+    return wp.vec2f(wp.float32(w0), wp.float32(w1))
+
+
 @wp.func
 def face_bary(uvs: wp.array(dtype=wp.vec2d), f: int, p: wp.vec2d, swapped: bool) -> wp.vec2f:
-    """Barycentrics of UV point p in face f, in the face's own corner order, from the float64
-    corners (`swapped`: the face is clockwise in UV, tested in the corner order (0, 2, 1))."""
-    pa = uvs[3 * f]
-    pb = uvs[3 * f + 1]
-    pc = uvs[3 * f + 2]
-    if swapped:
-        pb = uvs[3 * f + 2]
-        pc = uvs[3 * f + 1]
-    area64 = edge_function(pa, pb, pc)
-    w0 = edge_function(pb, pc, p) / area64
-    w1 = edge_function(pc, pa, p) / area64
-    if swapped:  # corners were (0, 2, 1): corner 1's weight is the third one
-        w1 = edge_function(pa, pb, p) / area64
-    return wp.vec2f(wp.float32(w0), wp.float32(w1))
+    """Barycentrics of UV point p in face f, in the face's own corner order (`corner_bary`)."""
+    return corner_bary(face_corners(uvs, f, swapped), p)
 
 
 @wp.func
