@@ -75,15 +75,18 @@ def _download_staged(array: wp.array, buffers: list[wp.array]) -> np.ndarray:
 
 
 def upload(values: np.ndarray, dtype, device) -> wp.array:
-    """`wp.array(values, dtype=dtype, device=device)` for C-contiguous `values` whose trailing
-    axis matches a vector dtype (e.g. (N, 3) float64 → vec3 float32), converted to the dtype's
-    scalar type as it streams through the pinned staging buffers on CUDA."""
+    """`wp.array(values, dtype=dtype, device=device)` for `values` whose trailing axis matches a
+    vector dtype (e.g. (N, 3) float64 → vec3 float32). On CUDA, values that need converting to
+    the dtype's scalar type are converted as they stream through the pinned staging buffers."""
     device = wp.get_device(device)
     scalar = getattr(dtype, "_wp_scalar_type_", dtype)
     target = np.dtype(wp.dtype_to_numpy(scalar))
     inner = tuple(getattr(dtype, "_shape_", ()))
     shape = values.shape[: values.ndim - len(inner)] if inner else values.shape
-    buffers = _staging_buffers(device) if _stages(device) and values.size else None
+    # Without a conversion to fuse, the driver's own pipelined copy of pageable memory is as fast
+    # (the self-intersection upload: 50 MB in 3.9 ms plain, 5.4 ms staged on an H100).
+    converts = values.dtype != target
+    buffers = _staging_buffers(device) if _stages(device) and values.size and converts else None
     if buffers is None:
         return wp.array(np.ascontiguousarray(values, dtype=target), dtype=dtype, device=device)
     flat = np.ascontiguousarray(values).reshape(-1)
