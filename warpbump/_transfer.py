@@ -83,10 +83,7 @@ def upload(values: np.ndarray, dtype, device) -> wp.array:
     target = np.dtype(wp.dtype_to_numpy(scalar))
     inner = tuple(getattr(dtype, "_shape_", ()))
     shape = values.shape[: values.ndim - len(inner)] if inner else values.shape
-    # Without a conversion to fuse, the driver's own pipelined copy of pageable memory is as fast
-    # (the self-intersection upload: 50 MB in 3.9 ms plain, 5.4 ms staged on an H100).
-    converts = values.dtype != target
-    buffers = _staging_buffers(device) if _stages(device) and values.size and converts else None
+    buffers = _staging_buffers(device) if _stages(device) and values.size else None
     if buffers is None:
         return wp.array(np.ascontiguousarray(values, dtype=target), dtype=dtype, device=device)
     flat = np.ascontiguousarray(values).reshape(-1)

@@ -71,7 +71,7 @@ class IntersectionReport:
         n_candidate_pairs: pairs the narrow phase tested (broad-phase survivors, each pair once).
         timings: seconds per phase: "upload" (positions, faces and reference positions to the
             device; zero-copy on the CPU), "prepare" (device kernels: bounding-box centre, float32
-            BVH points, int32 indices, DEGENERATE/FLIPPED flags), "bvh" (the wp.Mesh build),
+            BVH points, DEGENERATE/FLIPPED flags), "bvh" (the wp.Mesh build),
             "narrow" (the broad + narrow phase kernel and the read-back of its results), "host"
             (releasing the BVH, sorting the pairs, partner counts, INTERSECTING flags); and
             "reruns" (pair-buffer overflows).
@@ -144,7 +144,7 @@ def check_self_intersections(
 ) -> IntersectionReport:
     """Find the self-intersections of `mesh` (rules in the module docstring).
 
-    Host work is two or three uploads (float64 positions, int64 faces, the reference's
+    Host work is two or three uploads (float64 positions, int32 faces, the reference's
     positions), a few scalars read back, and the pairs and flags only when there are any; the
     int32 index buffer, the bounding-box centre and the float32 BVH copy are made on the device.
 
@@ -188,6 +188,7 @@ def check_self_intersections(
     import warp as wp
 
     from . import _warp
+    from ._transfer import upload
     from .kernels import intersect as kern
 
     dev = _warp.resolve_device(device)
@@ -196,17 +197,22 @@ def check_self_intersections(
     n_points = mesh.n_vertices
 
     with wp.ScopedDevice(dev):
-        # upload: zero-copy views on the CPU, one host→device copy each on CUDA
-        points = wp.array(mesh.positions, dtype=wp.vec3d, copy=False)
-        faces64 = wp.array(mesh.faces, dtype=wp.vec3l, copy=False)
-        if reference is not None:
-            ref_points = wp.array(reference.positions, dtype=wp.vec3d, copy=False)
+        # upload: float64 positions (zero-copy views on the CPU) and int32 faces, converted on
+        # the way through pinned staging on CUDA (`_transfer.upload`)
+        if dev.is_cuda:
+            points = upload(mesh.positions, wp.vec3d, dev)
+            faces = upload(mesh.faces, wp.vec3i, dev)
+            ref_points = upload(reference.positions, wp.vec3d, dev) if reference is not None else points
         else:
+            points = wp.array(mesh.positions, dtype=wp.vec3d, copy=False)
+            faces = wp.array(mesh.faces.astype(np.int32), dtype=wp.vec3i)
             ref_points = points
+            if reference is not None:
+                ref_points = wp.array(reference.positions, dtype=wp.vec3d, copy=False)
         wp.synchronize_device(dev)
         t_upload = time.perf_counter()
 
-        # prepare (device): bounding-box centre, float32 BVH points, int32 indices, face flags
+        # prepare (device): bounding-box centre, float32 BVH points, face flags
         n_partial = min(n_points, _BOUNDS_THREADS)
         lowers = wp.empty(n_partial, dtype=wp.vec3d)
         uppers = wp.empty(n_partial, dtype=wp.vec3d)
@@ -216,17 +222,16 @@ def check_self_intersections(
         wp.launch(kern.reduce_bounds, dim=n_reduce, inputs=[lowers, uppers, n_reduce], outputs=[bounds])
         points32 = wp.empty(n_points, dtype=wp.vec3)
         wp.launch(kern.bvh_points, dim=n_points, inputs=[points, bounds], outputs=[points32])
-        indices = wp.empty(3 * n_faces, dtype=wp.int32)
         flags = wp.empty(n_faces, dtype=wp.uint8)
         counters = wp.zeros(3, dtype=wp.int64)  # pairs, candidate pairs, flagged faces
         wp.launch(
             kern.prepare_faces,
             dim=n_faces,
-            inputs=[faces64, points, ref_points, int(reference is not None)],
-            outputs=[indices, flags, counters],
+            inputs=[faces, points, ref_points, int(reference is not None)],
+            outputs=[flags, counters],
         )
-        # the same int32 buffer seen as (F,) vec3i for the kernels (`indices` owns the memory)
-        faces = wp.array(ptr=indices.ptr, dtype=wp.vec3i, shape=(n_faces,), device=dev)
+        # the faces seen as the BVH's flat (3F,) index buffer (`faces` owns the memory)
+        indices = wp.array(ptr=faces.ptr, dtype=wp.int32, shape=(3 * n_faces,), device=dev)
         wp.synchronize_device(dev)
         t_prepare = time.perf_counter()
 

@@ -461,26 +461,22 @@ def bvh_points(
 
 @wp.kernel
 def prepare_faces(
-    faces: wp.array(dtype=wp.vec3l),
+    faces: wp.array(dtype=wp.vec3i),
     points: wp.array(dtype=wp.vec3d),
     ref_points: wp.array(dtype=wp.vec3d),
     has_reference: int,
-    indices: wp.array(dtype=wp.int32),
     flags: wp.array(dtype=wp.uint8),
     counters: wp.array(dtype=wp.int64),
 ):
-    """Per face f: the int32 corner indices (indices[3f + k], the BVH's index buffer), and
-    flags[f] = FLAG_DEGENERATE for faces of (relatively) zero area; else, with a reference (the
-    same faces over rest positions `ref_points`), FLAG_FLIPPED when `face_inverted` (never for
-    faces that are degenerate in the reference); else 0. counters[2] counts the flagged faces."""
+    """Per face f: flags[f] = FLAG_DEGENERATE for faces of (relatively) zero area; else, with a
+    reference (the same faces over rest positions `ref_points`), FLAG_FLIPPED when
+    `face_inverted` (never for faces that are degenerate in the reference); else 0. counters[2]
+    counts the flagged faces."""
     f = wp.tid()
     idx = faces[f]
-    i0 = int(idx[0])
-    i1 = int(idx[1])
-    i2 = int(idx[2])
-    indices[3 * f + 0] = wp.int32(i0)
-    indices[3 * f + 1] = wp.int32(i1)
-    indices[3 * f + 2] = wp.int32(i2)
+    i0 = idx[0]
+    i1 = idx[1]
+    i2 = idx[2]
     a = points[i0]
     b = points[i1]
     c = points[i2]
