@@ -146,7 +146,7 @@ def check_self_intersections(
 
     Host work is two or three uploads (float64 positions, int32 faces, the reference's
     positions), a few scalars read back, and the pairs and flags only when there are any; the
-    int32 index buffer, the bounding-box centre and the float32 BVH copy are made on the device.
+    bounding-box centre and the float32 BVH copy are made on the device.
 
     Args:
         mesh: the mesh to check (typically displaced).
