@@ -54,13 +54,3 @@ def test_upload_equals_a_plain_array(device, values, dtype, monkeypatch):
     want = wp.array(values.astype(scalar), dtype=dtype, device=device)
     assert got.shape == want.shape and got.dtype == want.dtype
     assert np.array_equal(got.numpy(), want.numpy())
-
-
-def test_a_few_megabytes_go_in_quarters(device, monkeypatch):
-    """The real staging buffers: a 5 MB array moves in four chunks each way, unchanged."""
-    monkeypatch.setattr(_transfer, "STAGE_CPU_FOR_TESTS", True)
-    values = np.arange(5 * 2**18, dtype=np.float64).reshape(-1, 2)  # 10 MiB of float64
-    assert _transfer._chunk_bytes(values.size * 4, _transfer.STAGING_BYTES) == 5 * 2**18 // 4 * 4
-    up = _transfer.upload(values, wp.vec2, device)
-    assert np.array_equal(up.numpy(), values.astype(np.float32))
-    assert np.array_equal(_transfer.download(up), values.astype(np.float32))

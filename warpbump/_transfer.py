@@ -53,7 +53,7 @@ def _download_staged(array: wp.array, buffers: list[wp.array]) -> np.ndarray:
     nbytes = out_bytes.size
     # a byte view of the device array (non-owning; `array` stays referenced until we return)
     src = wp.array(ptr=array.ptr, dtype=wp.uint8, shape=(nbytes,), device=array.device)
-    chunk = _chunk_bytes(nbytes, buffers[0].size)
+    chunk = buffers[0].size
     starts = list(range(0, nbytes, chunk))
 
     def enqueue(i: int) -> wp.Event | None:
@@ -90,7 +90,7 @@ def upload(values: np.ndarray, dtype, device) -> wp.array:
     array = wp.empty(shape, dtype=dtype, device=device)
     with _download_lock:
         dest = wp.array(ptr=array.ptr, dtype=wp.uint8, shape=(flat.size * target.itemsize,), device=device)
-        per_chunk = _chunk_bytes(flat.size * target.itemsize, buffers[0].size) // target.itemsize
+        per_chunk = buffers[0].size // target.itemsize
         in_use: list[wp.Event | None] = [None, None]  # last copy out of each buffer
         for i, start in enumerate(range(0, flat.size, per_chunk)):
             count = min(per_chunk, flat.size - start)
@@ -103,14 +103,6 @@ def upload(values: np.ndarray, dtype, device) -> wp.array:
         _wait(in_use[0])
         _wait(in_use[1])
     return array
-
-
-def _chunk_bytes(nbytes: int, capacity: int) -> int:
-    """Bytes per staged copy: a quarter of the transfer (so that even a few-MB array overlaps
-    its host copy with its DMA), within [1 MiB, the staging buffer's capacity], in whole 4 KiB
-    pages."""
-    quarter = -(-nbytes // 4)
-    return min(capacity, max(1 << 20, -(-quarter // 4096) * 4096))
 
 
 def _stages(device) -> bool:
