@@ -3,8 +3,9 @@
 Each texel's N×N sub-samples are located on the low mesh (face + barycentrics in its UV atlas),
 each sample searches the high mesh along the smoothed low normal (or from a cage), and each texel
 averages the high mesh's interpolated normals — in object space and in the low mesh's MikkTSpace
-frame — and the signed distances along the normal. The work is split into four kernels (see the
-comment above `locate_samples_kernel`) so that the tracing kernel stays as lean as a bare query.
+frame — and the signed distances along the normal. The work is split into a short wavefront of
+kernels (see the comment above `sample_slot`) so that the tracing kernel stays as lean as a bare
+ray query.
 
 Spaces and units: positions, distances (front, rear, height) are in mesh units, object space.
 Barycentrics follow Warp's convention (weights of corners 0 and 1; corner 2 gets the rest).
@@ -183,9 +184,9 @@ def high_normal(
 
 
 # The bake runs as a short wavefront per chunk of tiles, so that the kernel that traces — by
-# far the most threads and the most time — stays as small as a bare ray query: few registers,
-# full occupancy, one ray per thread. Per-sample buffers carry the work from one kernel to the
-# next, at the slots of `sample_slot`:
+# far the most threads and the most time — stays as small as a bare ray query: as few registers
+# and as many threads per SM as the query itself allows, one ray per thread. Per-sample buffers
+# carry the work from one kernel to the next, at the slots of `sample_slot`:
 #   locate_samples_kernel  (per texel)  UV faces of the texel, each sample's face + barycentrics
 #   trace_rays_kernel      (per ray)    the common search (nearest hit along ±n), a ray per thread
 #   trace_samples_kernel   (per sample) or every other search (cage, outermost, back faces)
@@ -198,7 +199,8 @@ FACE_NONE = wp.constant(-1)  # sample outside every face, or (results) nothing f
 # Per-sample buffers interleave the samples of `SampleOrder.lanes` consecutive texels: in the
 # per-texel loops over samples, lane l of a warp loads sample s of its texel next to lane
 # l + 1's (whole sectors instead of scattered words), while the tracing kernel, one ray per
-# slot, still sees the rays of a few neighbouring texels in each warp.
+# slot, still sees the rays of a few neighbouring texels in each warp (on an H100, 4 lanes over
+# Morton-ordered tiles beat both extremes: BENCHMARKS.md, sample layouts).
 
 
 @wp.func
