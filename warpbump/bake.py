@@ -50,17 +50,19 @@ HIGH_NORMAL_SOURCES = ("auto", "smooth", "face")
 DEFAULT_BVH = {False: ("sah", 4), True: ("lbvh", 1)}
 # CUDA threads per block of the tracing kernel: on an H100 both the baker's tracing kernel and the
 # bare ray kernel ran 10-12 % faster at 64 than at 256 (BENCHMARKS.md, block sizes; 512 does
-# not compile: Warp's BVH stacks need more than 48 KiB of shared memory per block). Then the
-# per-sample buffers: bytes per sample and the budget of one chunk.
+# not compile: Warp's BVH stacks need more than 48 KiB of shared memory per block).
 TRACE_BLOCK_DIM = 64
-# CUDA threads per block of the per-texel kernels (locate, reduce). Locating needs 128 registers
+# CUDA threads per block of the per-texel kernels (locate, reduce). Locating needs ~136 registers
 # and a BVH stack per thread, so an SM holds few threads of it; small blocks keep a block's slow
-# texels (many faces, borders) from holding up the rest (BENCHMARKS.md, block sizes).
+# texels (many faces, borders) from holding up the rest: locate ran in 7.2 ms at 64 against
+# 13.5 ms at 256 (BENCHMARKS.md, block sizes).
 TEXEL_BLOCK_DIM = 64
 # Layout of a chunk's texels and samples (`kernels.bake.SampleOrder`): (texels whose samples
 # are interleaved, Morton order inside a tile). See BENCHMARKS.md (bake layouts).
 SAMPLE_LANES = 4
 SAMPLE_MORTON = True
+# The per-sample buffers: bytes per sample (face, barycentrics, two ray slots of face,
+# barycentrics and distance, a ray count) and the budget of one chunk.
 SAMPLE_BYTES = 4 + 8 + 2 * (4 + 8 + 4) + 4
 CHUNK_BYTES_CUDA = 1 << 30
 CHUNK_BYTES_CPU = 1 << 26
