@@ -128,10 +128,8 @@ def sample_rays_kernel(
     f = face[y, x, s]
     k = offsets[j]
     b = bary[y, x, s]
-    c = 3 * f
-    w2 = 1.0 - b[0] - b[1]
-    origins[k] = positions[c] * b[0] + positions[c + 1] * b[1] + positions[c + 2] * w2
-    directions[k] = wp.normalize(ray_normals[c] * b[0] + ray_normals[c + 1] * b[1] + ray_normals[c + 2] * w2)
+    origins[k] = bake_kernels.low_point(positions, f, b)
+    directions[k] = bake_kernels.low_ray_normal(ray_normals, f, b)
 
 
 @wp.kernel
@@ -147,15 +145,8 @@ def bare_rays_part_kernel(
     """The ceiling: ray i (thread i − first) < n casts origin i along +direction (max `front`),
     ray n + i along −direction (max `rear`); one `mesh_query_ray` per thread, nothing else."""
     i = wp.tid() + first
-    n = origins.shape[0]
-    k = i
-    d = directions[i % n]
-    max_t = front
-    if i >= n:
-        k = i - n
-        d = -d
-        max_t = rear
-    q = wp.mesh_query_ray(high, origins[k], d, max_t)
+    ray = bake_kernels.ray_of_slot(i, origins.shape[0], front, rear)
+    q = wp.mesh_query_ray(high, origins[ray.k], directions[ray.k] * ray.sign, ray.max_t)
     t = float(-1.0)
     if q.result:
         t = q.t
@@ -608,6 +599,9 @@ def write_markdown(rows: list[dict], common: dict, path: str, command: str) -> N
     head += f" · `{command}`"
     lines = [f"# bench_all — {head}", ""]
 
+    def kernel_split(r):
+        return " / ".join(f"{k} {1e3 * v:.1f}" for k, v in r["kernel_seconds"].items())
+
     def table(title, cols, section):
         picked = [r for r in rows if r["section"] == section]
         if not picked:
@@ -640,10 +634,7 @@ def write_markdown(rows: list[dict], common: dict, path: str, command: str) -> N
             ("high tris", lambda r: f"{r['high_triangles'] / 1e6:.2f} M"),
             ("spp", lambda r: r["spp"]),
             ("inputs s", lambda r: r["seconds_inputs"]),
-            (
-                "kernels ms",
-                lambda r: " / ".join(f"{k} {1e3 * v:.1f}" for k, v in r["kernel_seconds"].items()),
-            ),
+            ("kernels ms", kernel_split),
             ("finish s", lambda r: r["seconds_finish"]),
             ("download s", lambda r: r["seconds_download"]),
             ("bare s", lambda r: r["seconds_bare_rays"]),
@@ -658,10 +649,7 @@ def write_markdown(rows: list[dict], common: dict, path: str, command: str) -> N
             ("Morton", lambda r: r["morton"]),
             ("default", lambda r: "yes" if r["default"] else ""),
             ("texel kernels s", lambda r: r["seconds_texel_kernel"]),
-            (
-                "kernels ms",
-                lambda r: " / ".join(f"{k} {1e3 * v:.1f}" for k, v in r["kernel_seconds"].items()),
-            ),
+            ("kernels ms", kernel_split),
             ("bare s", lambda r: r["seconds_bare_rays"]),
             ("bake % of bare", lambda r: r["bake_percent_of_bare"]),
         ],
@@ -682,10 +670,7 @@ def write_markdown(rows: list[dict], common: dict, path: str, command: str) -> N
         [
             ("block", lambda r: r["block_dim"]),
             ("texel kernels s", lambda r: r["seconds_texel_kernel"]),
-            (
-                "kernels ms",
-                lambda r: " / ".join(f"{k} {1e3 * v:.1f}" for k, v in r["kernel_seconds"].items()),
-            ),
+            ("kernels ms", kernel_split),
         ],
         "bake_texel_block_dim",
     )

@@ -42,27 +42,13 @@ def bare_full_output_kernel(
     directions: wp.array(dtype=wp.vec3),
     front: float,
     rear: float,
-    ray_face: wp.array(dtype=wp.int32),
-    ray_uv: wp.array(dtype=wp.vec2f),
-    ray_t: wp.array(dtype=float),
+    rays: bk.RaySlots,
 ):
     """Bare rays (compacted origins) writing what the baker's tracing kernel writes."""
     i = wp.tid()
-    n = origins.shape[0]
-    k = i
-    d = directions[i % n]
-    max_t = front
-    if i >= n:
-        k = i - n
-        d = -d
-        max_t = rear
-    q = wp.mesh_query_ray(high, origins[k], d, max_t)
-    if q.result:
-        ray_face[i] = q.face
-        ray_uv[i] = wp.vec2f(q.u, q.v)
-        ray_t[i] = q.t
-    else:
-        ray_face[i] = -1
+    ray = bk.ray_of_slot(i, origins.shape[0], front, rear)
+    q = wp.mesh_query_ray(high, origins[ray.k], directions[ray.k] * ray.sign, ray.max_t)
+    bk.store_ray_hit(rays, i, q.result, q.face, q.u, q.v, q.t)
 
 
 @wp.kernel
@@ -78,20 +64,13 @@ def trace_t_only_kernel(
 ):
     """The baker's tracing kernel (origins gathered from face + barycentrics) writing only t."""
     r = wp.tid()
-    n_samples = sample_face.shape[0]
-    k = r
-    sign = 1.0
-    max_t = front
-    if r >= n_samples:
-        k = r - n_samples
-        sign = -1.0
-        max_t = rear
-    f = sample_face[k]
+    ray = bk.ray_of_slot(r, sample_face.shape[0], front, rear)
+    f = sample_face[ray.k]
     if f < 0:
         return
-    b = sample_bary[k]
+    b = sample_bary[ray.k]
     q = wp.mesh_query_ray(
-        high, bk.low_point(low_positions, f, b), bk.low_ray_normal(ray_normals, f, b) * sign, max_t
+        high, bk.low_point(low_positions, f, b), bk.low_ray_normal(ray_normals, f, b) * ray.sign, ray.max_t
     )
     t = float(-1.0)
     if q.result:
@@ -189,18 +168,25 @@ def main() -> None:
     face = wp.empty(n, dtype=wp.int32, device=dev)
     bary = wp.empty(n, dtype=wp.vec2f, device=dev)
     coverage = wp.empty((size, size), dtype=wp.uint8, device=dev)
-    ray_face = wp.empty(2 * n, dtype=wp.int32, device=dev)
-    ray_uv = wp.empty(2 * n, dtype=wp.vec2f, device=dev)
     ray_t = wp.empty(2 * n, dtype=float, device=dev)
+    rays = bake_module.ray_slots(
+        wp.empty(2 * n, dtype=wp.int32, device=dev), wp.empty(2 * n, dtype=wp.vec2f, device=dev), ray_t
+    )
     counts = wp.empty(texels, dtype=wp.int32, device=dev)
     high_normals = wp.array(
         _high_normals(high, "auto").reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=dev
     )
     la["texel_size"] = wp.array(_face_texel_size(low, size, size), dtype=float, device=dev)
-    outs = [
-        wp.empty((size, size), dtype=d, device=dev)
-        for d in (wp.vec3, wp.vec3, float, wp.uint8, wp.int32, float)
-    ]
+    out = {
+        name: wp.empty((size, size), dtype=d, device=dev)
+        for name, d in zip(
+            ("normal_os", "normal_ts", "height", "status", "rays", "texel_size"),
+            (wp.vec3, wp.vec3, float, wp.uint8, wp.int32, float),
+            strict=True,
+        )
+    }
+    images = bake_module.texel_images(out)
+    sources = bake_module.normal_sources(la, mesh, high_normals, face_normals=False)
     origins, directions = bake_rays(low, mesh, size, grid, dev)
     n_rays = 2 * origins.shape[0]
     samples_in = [face, bary, la["positions"], la["ray_normals"]]
@@ -239,7 +225,7 @@ def main() -> None:
         launch(texel_faces_only_kernel, texels, [uv.bvh_id, uv.uvs, size, counts]),
         kernel=texel_faces_only_kernel,
     )
-    trace_in = [*samples_in, mesh.id, FRONT, REAR, ray_face, ray_uv, ray_t]
+    trace_in = [*samples_in, mesh.id, FRONT, REAR, rays]
     for block in (64, 128, 256):
         measure(
             "trace_rays",
@@ -262,7 +248,7 @@ def main() -> None:
         launch(
             bare_full_output_kernel,
             n_rays,
-            [mesh.id, origins, directions, FRONT, REAR, ray_face, ray_uv, ray_t],
+            [mesh.id, origins, directions, FRONT, REAR, rays],
             64,
         ),
         n_rays,
@@ -280,64 +266,33 @@ def main() -> None:
     repair_count = wp.zeros(1, dtype=wp.int32, device=dev)
     repair_texels = wp.empty(texels, dtype=wp.int32, device=dev)
     sample_rays = wp.empty(1, dtype=wp.int32, device=dev)
-    normals_in = [la["ray_normals"], la["frame_normals"], la["tangents"]]
-    high_in = [high_normals, 0, la["texel_size"]]
+    texel_in = [grid * grid, 0, order, 0]  # samples, first tile row, layout, per-sample searches
 
     def reduce():
         repair_count.zero_()
-        wp.launch(
+        launch(
             bk.reduce_texels_kernel,
-            dim=texels,
-            inputs=[
-                grid * grid,
-                0,
-                order,
-                0,
-                face,
-                bary,
-                ray_face,
-                ray_uv,
-                ray_t,
-                sample_rays,
-                *normals_in,
-                mesh.id,
-                *high_in,
-            ],
-            outputs=[*outs, repair_count, repair_texels],
-            device=dev,
-            block_dim=bake_module.TEXEL_BLOCK_DIM,
-        )
+            texels,
+            [*texel_in, face, bary, rays, sample_rays, sources, images, repair_count, repair_texels],
+        )()
 
     measure("reduce", reduce, kernel=bk.reduce_texels_kernel)
     repair_in = [
-        grid * grid,
-        0,
-        order,
-        0,
+        *texel_in,
         repair_count,
         repair_texels,
         face,
         bary,
-        ray_face,
-        ray_uv,
-        ray_t,
+        rays,
         sample_rays,
         la["positions"],
-        *normals_in,
-        mesh.id,
-        FRONT,
-        REAR,
-        0,
-        0,
-        1,
-        0,
-        *high_in,
-        *outs,
+        sources,
     ]
+    repair_in += [FRONT, REAR, 0, 0, 1, 0, images]  # nearest policy, no back-face rejection, nudges
     measure("repair", launch(bk.repair_texels_kernel, texels, repair_in), kernel=bk.repair_texels_kernel)
     print(json.dumps({"section": "repair_queue", "texels": int(repair_count.numpy()[0])}), flush=True)
     if dev.is_cuda:
-        download(outs[0], dev)
+        download(out["normal_os"], dev)
         upload(high.corner_normals.reshape(-1, 3), dev)
     print(json.dumps({"section": "done", "valid_samples": origins.shape[0], "samples": n}), flush=True)
 

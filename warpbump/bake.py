@@ -226,6 +226,8 @@ def bake(
     order = bake_kernels.SampleOrder()
     order.lanes = SAMPLE_LANES
     order.morton = int(SAMPLE_MORTON)
+    sources = normal_sources(low_arrays, high_bvh, high_normals_wp, config.high_normals == "face")
+    images = texel_images(out)
 
     def run_chunk(chunk: tuple[int, int]) -> int:
         tile_row0, n_tile_rows = chunk
@@ -236,14 +238,13 @@ def bake(
             buffers = local.buffers = _sample_buffers(chunk_texels, n_samples, not fast_path, dev)
         n = texels * n_samples
         face, bary = buffers["face"][:n], buffers["bary"][:n]
-        rays_out = [buffers[k][: 2 * n] for k in ("ray_face", "ray_uv", "ray_t")]
+        rays = ray_slots(*(buffers[k][: 2 * n] for k in ("ray_face", "ray_uv", "ray_t")))
         sample_rays = buffers["sample_rays"][:n] if not fast_path else buffers["sample_rays"]
         repair_count, repair_texels = buffers["repair_count"], buffers["repair_texels"]
         # every per-sample kernel starts from the sample's low point and ray normal
         samples_in = [face, bary, low_arrays["positions"], low_arrays["ray_normals"]]
-        normals_in = [low_arrays["ray_normals"], low_arrays["frame_normals"], low_arrays["tangents"]]
-        high_in = [high_normals_wp, int(config.high_normals == "face"), low_arrays["texel_size"]]
-        texel_out = [out[k] for k in ("normal_os", "normal_ts", "height", "status", "rays", "texel_size")]
+        # the per-texel kernels read the samples' locations and rays the same way
+        texel_in = [n_samples, tile_row0, order, int(not fast_path)]
         with stages.time("locate"):
             wp.launch(
                 bake_kernels.locate_samples_kernel,
@@ -259,7 +260,7 @@ def bake(
                     bake_kernels.trace_rays_kernel,
                     dim=2 * n,
                     inputs=[*samples_in, high_bvh.id, float(front), float(rear)],
-                    outputs=rays_out,
+                    outputs=[rays],
                     device=dev,
                     block_dim=TRACE_BLOCK_DIM,
                 )
@@ -277,7 +278,7 @@ def bake(
                         policy,
                         reject_back,
                     ],
-                    outputs=[*rays_out, sample_rays],
+                    outputs=[rays, sample_rays],
                     device=dev,
                     block_dim=TRACE_BLOCK_DIM,
                 )
@@ -286,20 +287,8 @@ def bake(
             wp.launch(
                 bake_kernels.reduce_texels_kernel,
                 dim=texels,
-                inputs=[
-                    n_samples,
-                    tile_row0,
-                    order,
-                    int(not fast_path),
-                    face,
-                    bary,
-                    *rays_out,
-                    sample_rays,
-                    *normals_in,
-                    high_bvh.id,
-                    *high_in,
-                ],
-                outputs=[*texel_out, repair_count, repair_texels],
+                inputs=[*texel_in, face, bary, rays, sample_rays, sources],
+                outputs=[images, repair_count, repair_texels],
                 device=dev,
                 block_dim=TEXEL_BLOCK_DIM,
             )
@@ -308,28 +297,23 @@ def bake(
                 bake_kernels.repair_texels_kernel,
                 dim=texels,
                 inputs=[
-                    n_samples,
-                    tile_row0,
-                    order,
-                    int(not fast_path),
+                    *texel_in,
                     repair_count,
                     repair_texels,
                     face,
                     bary,
-                    *rays_out,
+                    rays,
                     sample_rays,
                     low_arrays["positions"],
-                    *normals_in,
-                    high_bvh.id,
+                    sources,
                     float(front),
                     float(rear),
                     policy,
                     reject_back,
                     int(cage is None),
                     int(config.closest_if_miss),
-                    *high_in,
                 ],
-                outputs=texel_out,
+                outputs=[images],
                 device=dev,
             )
         return min(height, (tile_row0 + n_tile_rows) * tile) - tile_row0 * tile
@@ -580,6 +564,37 @@ def _sample_buffers(texels: int, n_samples: int, per_sample_searches: bool, dev)
         "repair_count": wp.zeros(1, dtype=wp.int32, device=dev),
         "repair_texels": wp.empty(texels, dtype=wp.int32, device=dev),
     }
+
+
+def ray_slots(face: wp.array, uv: wp.array, t: wp.array) -> bake_kernels.RaySlots:
+    """`kernels.bake.RaySlots` over the given (2N,) face, barycentric and distance arrays."""
+    slots = bake_kernels.RaySlots()
+    slots.face, slots.uv, slots.t = face, uv, t
+    return slots
+
+
+def normal_sources(
+    low_arrays: dict[str, wp.array], high_bvh: wp.Mesh, high_normals: wp.array, face_normals: bool
+) -> bake_kernels.NormalSources:
+    """`kernels.bake.NormalSources` from `_low_arrays` (with "texel_size"), the high mesh's BVH
+    and its per-corner normals."""
+    src = bake_kernels.NormalSources()
+    src.ray_normals = low_arrays["ray_normals"]
+    src.frame_normals = low_arrays["frame_normals"]
+    src.low_tangents = low_arrays["tangents"]
+    src.high = high_bvh.id
+    src.high_normals = high_normals
+    src.face_normals = int(face_normals)
+    src.face_texel_size = low_arrays["texel_size"]
+    return src
+
+
+def texel_images(out: dict[str, wp.array]) -> bake_kernels.TexelImages:
+    """`kernels.bake.TexelImages` over the bake's (H, W) output images."""
+    images = bake_kernels.TexelImages()
+    for name in ("normal_os", "normal_ts", "height", "status", "rays", "texel_size"):
+        setattr(images, name, out[name])
+    return images
 
 
 # ------------------------------------------------------------------------------ inputs

@@ -283,6 +283,51 @@ def locate_samples_kernel(
     coverage[y, x] = wp.uint8(cov)
 
 
+@wp.struct
+class RaySlots:
+    """The two ray slots of every sample slot k < N: k (along +n) and N + k (along −n), each
+    with the hit's high face (FACE_NONE: none), barycentrics and distance along its ray."""
+
+    face: wp.array(dtype=wp.int32)
+    uv: wp.array(dtype=wp.vec2f)
+    t: wp.array(dtype=float)
+
+
+@wp.struct
+class RayOfSlot:
+    """Which sample ray slot r belongs to, its direction's sign along n and its search distance."""
+
+    k: int
+    sign: float
+    max_t: float
+
+
+@wp.func
+def store_ray_hit(rays: RaySlots, r: int, found: bool, face: int, u: float, v: float, t: float):
+    """Ray slot r gets the hit (high face, barycentrics u, v, distance t), or FACE_NONE."""
+    if found:
+        rays.face[r] = face
+        rays.uv[r] = wp.vec2f(u, v)
+        rays.t[r] = t
+    else:
+        rays.face[r] = FACE_NONE
+
+
+@wp.func
+def ray_of_slot(r: int, n_samples: int, front: float, rear: float) -> RayOfSlot:
+    """Ray slot r of N = n_samples sample slots: r < N is sample r along +n (max `front`),
+    r ≥ N is sample r − N along −n (max `rear`)."""
+    ray = RayOfSlot()
+    ray.k = r
+    ray.sign = 1.0
+    ray.max_t = front
+    if r >= n_samples:
+        ray.k = r - n_samples
+        ray.sign = -1.0
+        ray.max_t = rear
+    return ray
+
+
 @wp.kernel
 def trace_rays_kernel(
     sample_face: wp.array(dtype=wp.int32),
@@ -292,9 +337,7 @@ def trace_rays_kernel(
     high: wp.uint64,
     front: float,
     rear: float,
-    ray_face: wp.array(dtype=wp.int32),
-    ray_uv: wp.array(dtype=wp.vec2f),
-    ray_t: wp.array(dtype=float),
+    rays: RaySlots,
 ):
     """The common case's search (nearest hit, no cage, no back-face rejection) as one ray per
     thread, the shape of a bare ray query: ray r < N goes from the low point of sample slot r
@@ -302,28 +345,16 @@ def trace_rays_kernel(
     none), barycentrics and distance; `reduce_texels_kernel` keeps the nearer of each pair, as
     `search_along_normal` would."""
     r = wp.tid()
-    n_samples = sample_face.shape[0]
-    k = r
-    sign = 1.0
-    max_t = front
-    if r >= n_samples:
-        k = r - n_samples
-        sign = -1.0
-        max_t = rear
-    f = sample_face[k]
+    ray = ray_of_slot(r, sample_face.shape[0], front, rear)
+    f = sample_face[ray.k]
     if f < 0:
-        ray_face[r] = FACE_NONE
+        rays.face[r] = FACE_NONE
         return
-    b = sample_bary[k]
+    b = sample_bary[ray.k]
     q = wp.mesh_query_ray(
-        high, low_point(low_positions, f, b), low_ray_normal(ray_normals, f, b) * sign, max_t
+        high, low_point(low_positions, f, b), low_ray_normal(ray_normals, f, b) * ray.sign, ray.max_t
     )
-    if q.result:
-        ray_face[r] = q.face
-        ray_uv[r] = wp.vec2f(q.u, q.v)
-        ray_t[r] = q.t
-    else:
-        ray_face[r] = FACE_NONE
+    store_ray_hit(rays, r, q.result, q.face, q.u, q.v, q.t)
 
 
 @wp.func
@@ -363,9 +394,7 @@ def trace_samples_kernel(
     rear: float,
     policy: int,
     reject_back: int,
-    ray_face: wp.array(dtype=wp.int32),
-    ray_uv: wp.array(dtype=wp.vec2f),
-    ray_t: wp.array(dtype=float),
+    rays: RaySlots,
     sample_rays: wp.array(dtype=wp.int32),
 ):
     """One thread per sample slot k < N: every search but the common one — along ± the
@@ -376,10 +405,10 @@ def trace_samples_kernel(
     counts the rays cast in sample_rays[k]."""
     k = wp.tid()
     n_samples = sample_face.shape[0]
-    ray_face[n_samples + k] = FACE_NONE
+    rays.face[n_samples + k] = FACE_NONE
     f = sample_face[k]
     if f < 0:
-        ray_face[k] = FACE_NONE
+        rays.face[k] = FACE_NONE
         sample_rays[k] = 0
         return
     b = sample_bary[k]
@@ -391,12 +420,7 @@ def trace_samples_kernel(
     else:
         hit = search_along_normal(high, p, n, front, rear, policy, reject_back)
     sample_rays[k] = hit.rays
-    if hit.found:
-        ray_face[k] = hit.face
-        ray_uv[k] = wp.vec2f(hit.u, hit.v)
-        ray_t[k] = hit.t
-    else:
-        ray_face[k] = FACE_NONE
+    store_ray_hit(rays, k, hit.found != 0, hit.face, hit.u, hit.v, hit.t)
 
 
 @wp.struct
@@ -412,31 +436,57 @@ class SampleHit:
 
 
 @wp.func
-def nearer_ray_hit(
-    ray_face: wp.array(dtype=wp.int32), ray_uv: wp.array(dtype=wp.vec2f), ray_t: wp.array(dtype=float), k: int
-) -> SampleHit:
+def nearer_ray_hit(rays: RaySlots, k: int) -> SampleHit:
     """The hit of sample slot k from its two ray slots k (in front, +t) and N + k (behind, −t):
     the nearer one, the front one on a tie — `search_along_normal`'s choice. (For the per-sample
     searches slot N + k is empty and slot k holds the signed height already.)"""
-    n_samples = ray_face.shape[0] // 2
+    n_samples = rays.face.shape[0] // 2
     hit = SampleHit()
     hit.fallback = 0
-    out_f = ray_face[k]
-    back_f = ray_face[k + n_samples]
-    if back_f >= 0 and (out_f < 0 or ray_t[k + n_samples] < ray_t[k]):
-        uv = ray_uv[k + n_samples]
+    out_f = rays.face[k]
+    back_f = rays.face[k + n_samples]
+    if back_f >= 0 and (out_f < 0 or rays.t[k + n_samples] < rays.t[k]):
+        uv = rays.uv[k + n_samples]
         hit.face = back_f
         hit.u = uv[0]
         hit.v = uv[1]
-        hit.height = -ray_t[k + n_samples]
+        hit.height = -rays.t[k + n_samples]
         return hit
     hit.face = out_f
     if out_f >= 0:
-        uv = ray_uv[k]
+        uv = rays.uv[k]
         hit.u = uv[0]
         hit.v = uv[1]
-        hit.height = ray_t[k]
+        hit.height = rays.t[k]
     return hit
+
+
+@wp.struct
+class NormalSources:
+    """What a texel's normals are made of: the low mesh's flattened per-corner ray normals,
+    shading normals and MikkTSpace tangents, the high mesh (its BVH, its per-corner normals, or
+    with `face_normals` its geometric ones) and each low face's world size of a texel."""
+
+    ray_normals: wp.array(dtype=wp.vec3)
+    frame_normals: wp.array(dtype=wp.vec3)
+    low_tangents: wp.array(dtype=wp.vec4)
+    high: wp.uint64
+    high_normals: wp.array(dtype=wp.vec3)
+    face_normals: int
+    face_texel_size: wp.array(dtype=float)
+
+
+@wp.struct
+class TexelImages:
+    """The bake's per-texel outputs, (H, W) each: object- and tangent-space normals, height,
+    status bits (STATUS_MISS, STATUS_FALLBACK), rays cast and the world size of a texel."""
+
+    normal_os: wp.array2d(dtype=wp.vec3)
+    normal_ts: wp.array2d(dtype=wp.vec3)
+    height: wp.array2d(dtype=float)
+    status: wp.array2d(dtype=wp.uint8)
+    rays: wp.array2d(dtype=wp.int32)
+    texel_size: wp.array2d(dtype=float)
 
 
 @wp.struct
@@ -476,22 +526,16 @@ def add_sample(
     b: wp.vec2f,
     rays: int,
     hit: SampleHit,
-    ray_normals: wp.array(dtype=wp.vec3),
-    frame_normals: wp.array(dtype=wp.vec3),
-    low_tangents: wp.array(dtype=wp.vec4),
-    high: wp.uint64,
-    high_normals: wp.array(dtype=wp.vec3),
-    high_face_normals: int,
-    face_texel_size: wp.array(dtype=float),
+    src: NormalSources,
 ) -> TexelSums:
     """`sums` with the valid sample of low face f at barycentrics b added: its ray count, and
     when it found something, the high normal in object space and in the low MikkTSpace frame
-    (flattened per-corner `frame_normals`, `low_tangents`) and the height."""
+    and the height."""
     if sums.n_valid == 0:
-        sums.size = face_texel_size[f]
+        sums.size = src.face_texel_size[f]
     sums.n_valid += 1
     sums.n_rays += rays
-    sums.sum_low += low_ray_normal(ray_normals, f, b)
+    sums.sum_low += low_ray_normal(src.ray_normals, f, b)
     if hit.face < 0:
         return sums
     if hit.fallback != 0:
@@ -499,15 +543,15 @@ def add_sample(
     else:
         sums.n_hit += 1
     sums.sum_h += hit.height
-    nh = high_normal(high, high_normals, high_face_normals, hit.face, hit.u, hit.v)
+    nh = high_normal(src.high, src.high_normals, src.face_normals, hit.face, hit.u, hit.v)
     c = 3 * f
     frame = interpolate_frame(
-        frame_normals[c],
-        frame_normals[c + 1],
-        frame_normals[c + 2],
-        low_tangents[c],
-        low_tangents[c + 1],
-        low_tangents[c + 2],
+        src.frame_normals[c],
+        src.frame_normals[c + 1],
+        src.frame_normals[c + 2],
+        src.low_tangents[c],
+        src.low_tangents[c + 1],
+        src.low_tangents[c + 2],
         b[0],
         b[1],
     )
@@ -517,17 +561,7 @@ def add_sample(
 
 
 @wp.func
-def store_texel(
-    sums: TexelSums,
-    x: int,
-    y: int,
-    normal_os: wp.array2d(dtype=wp.vec3),
-    normal_ts: wp.array2d(dtype=wp.vec3),
-    height: wp.array2d(dtype=float),
-    status: wp.array2d(dtype=wp.uint8),
-    rays: wp.array2d(dtype=wp.int32),
-    texel_size: wp.array2d(dtype=float),
-):
+def store_texel(sums: TexelSums, x: int, y: int, images: TexelImages):
     """The texel's outputs from its sums: renormalised mean normals, mean height, status bits
     (STATUS_MISS, STATUS_FALLBACK), rays and texel size. A texel whose every sample found
     nothing keeps the low surface's own normal (flat in tangent space) and zero height; the
@@ -547,12 +581,12 @@ def store_texel(
         st = STATUS_MISS
     elif sums.n_fallback > 0:
         st = STATUS_FALLBACK
-    normal_os[y, x] = out_os
-    normal_ts[y, x] = out_ts
-    height[y, x] = out_h
-    status[y, x] = wp.uint8(st)
-    rays[y, x] = sums.n_rays
-    texel_size[y, x] = sums.size
+    images.normal_os[y, x] = out_os
+    images.normal_ts[y, x] = out_ts
+    images.height[y, x] = out_h
+    images.status[y, x] = wp.uint8(st)
+    images.rays[y, x] = sums.n_rays
+    images.texel_size[y, x] = sums.size
 
 
 @wp.func
@@ -572,23 +606,10 @@ def reduce_texels_kernel(
     per_sample_searches: int,
     sample_face: wp.array(dtype=wp.int32),
     sample_bary: wp.array(dtype=wp.vec2f),
-    ray_face: wp.array(dtype=wp.int32),
-    ray_uv: wp.array(dtype=wp.vec2f),
-    ray_t: wp.array(dtype=float),
+    rays: RaySlots,
     sample_rays: wp.array(dtype=wp.int32),
-    ray_normals: wp.array(dtype=wp.vec3),
-    frame_normals: wp.array(dtype=wp.vec3),
-    low_tangents: wp.array(dtype=wp.vec4),
-    high: wp.uint64,
-    high_normals: wp.array(dtype=wp.vec3),
-    high_face_normals: int,
-    face_texel_size: wp.array(dtype=float),
-    normal_os: wp.array2d(dtype=wp.vec3),
-    normal_ts: wp.array2d(dtype=wp.vec3),
-    height: wp.array2d(dtype=float),
-    status: wp.array2d(dtype=wp.uint8),
-    rays: wp.array2d(dtype=wp.int32),
-    texel_size: wp.array2d(dtype=float),
+    src: NormalSources,
+    images: TexelImages,
     repair_count: wp.array(dtype=wp.int32),
     repair_texels: wp.array(dtype=wp.int32),
 ):
@@ -598,8 +619,8 @@ def reduce_texels_kernel(
     queue's length) for `repair_texels_kernel`, which overwrites its outputs. This kernel casts
     no ray, so it stays small."""
     i = wp.tid()
-    img_h = normal_os.shape[0]
-    img_w = normal_os.shape[1]
+    img_h = images.height.shape[0]
+    img_w = images.height.shape[1]
     xy = tile_texel(i, tile_row0, img_w, order.morton)
     x = xy[0]
     y = xy[1]
@@ -612,24 +633,13 @@ def reduce_texels_kernel(
         f = sample_face[k]
         if f < 0:
             continue
-        hit = nearer_ray_hit(ray_face, ray_uv, ray_t, k)
+        hit = nearer_ray_hit(rays, k)
         if hit.face < 0:
             missed = 1
         sums = add_sample(
-            sums,
-            f,
-            sample_bary[k],
-            sample_rays_cast(sample_rays, per_sample_searches, k),
-            hit,
-            ray_normals,
-            frame_normals,
-            low_tangents,
-            high,
-            high_normals,
-            high_face_normals,
-            face_texel_size,
+            sums, f, sample_bary[k], sample_rays_cast(sample_rays, per_sample_searches, k), hit, src
         )
-    store_texel(sums, x, y, normal_os, normal_ts, height, status, rays, texel_size)
+    store_texel(sums, x, y, images)
     if missed != 0:
         repair_texels[wp.atomic_add(repair_count, 0, 1)] = i
 
@@ -701,30 +711,17 @@ def repair_texels_kernel(
     repair_texels: wp.array(dtype=wp.int32),
     sample_face: wp.array(dtype=wp.int32),
     sample_bary: wp.array(dtype=wp.vec2f),
-    ray_face: wp.array(dtype=wp.int32),
-    ray_uv: wp.array(dtype=wp.vec2f),
-    ray_t: wp.array(dtype=float),
+    rays: RaySlots,
     sample_rays: wp.array(dtype=wp.int32),
     low_positions: wp.array(dtype=wp.vec3),
-    ray_normals: wp.array(dtype=wp.vec3),
-    frame_normals: wp.array(dtype=wp.vec3),
-    low_tangents: wp.array(dtype=wp.vec4),
-    high: wp.uint64,
+    src: NormalSources,
     front: float,
     rear: float,
     policy: int,
     reject_back: int,
     nudge_retries: int,
     closest_if_miss: int,
-    high_normals: wp.array(dtype=wp.vec3),
-    high_face_normals: int,
-    face_texel_size: wp.array(dtype=float),
-    normal_os: wp.array2d(dtype=wp.vec3),
-    normal_ts: wp.array2d(dtype=wp.vec3),
-    height: wp.array2d(dtype=float),
-    status: wp.array2d(dtype=wp.uint8),
-    rays: wp.array2d(dtype=wp.int32),
-    texel_size: wp.array2d(dtype=float),
+    images: TexelImages,
 ):
     """Thread j < repair_count[0] redoes queued texel repair_texels[j] as `reduce_texels_kernel`
     did, giving each sample that found nothing its second chance (`retry_missed_sample`).
@@ -735,7 +732,7 @@ def repair_texels_kernel(
     if j >= repair_count[0]:
         return
     i = repair_texels[j]
-    img_w = normal_os.shape[1]
+    img_w = images.height.shape[1]
     xy = tile_texel(i, tile_row0, img_w, order.morton)
     sums = empty_sums()
     for s in range(n_samples):
@@ -745,12 +742,12 @@ def repair_texels_kernel(
             continue
         b = sample_bary[k]
         n_rays = sample_rays_cast(sample_rays, per_sample_searches, k)
-        hit = nearer_ray_hit(ray_face, ray_uv, ray_t, k)
+        hit = nearer_ray_hit(rays, k)
         if hit.face < 0:
             retry = retry_missed_sample(
-                high,
+                src.high,
                 low_point(low_positions, f, b),
-                low_ray_normal(ray_normals, f, b),
+                low_ray_normal(src.ray_normals, f, b),
                 front,
                 rear,
                 policy,
@@ -760,21 +757,8 @@ def repair_texels_kernel(
             )
             hit = retry.hit
             n_rays += retry.rays
-        sums = add_sample(
-            sums,
-            f,
-            b,
-            n_rays,
-            hit,
-            ray_normals,
-            frame_normals,
-            low_tangents,
-            high,
-            high_normals,
-            high_face_normals,
-            face_texel_size,
-        )
-    store_texel(sums, xy[0], xy[1], normal_os, normal_ts, height, status, rays, texel_size)
+        sums = add_sample(sums, f, b, n_rays, hit, src)
+    store_texel(sums, xy[0], xy[1], images)
 
 
 @wp.kernel

@@ -314,6 +314,37 @@ def _safe_inverse(d: wp.vec2) -> wp.vec2:
 
 
 @wp.func
+def _safe_reciprocal(x: float) -> float:
+    """1/x for x > 0, else 0 (a march of zero length never divides by its step)."""
+    if x > 0.0:
+        return 1.0 / x
+    return 0.0
+
+
+@wp.struct
+class _TexelRay:
+    """A ray's footprint on the height texture in continuous texel coordinates: o + t·d, with
+    inv_d = 1/d per component (0 where d = 0), as `_cell_exit` takes it."""
+
+    o: wp.vec2
+    d: wp.vec2
+    inv_d: wp.vec2
+
+
+@wp.func
+def _texel_ray(hf: HeightField, uv: wp.vec2, direction: wp.vec3) -> _TexelRay:
+    """`_TexelRay` of the ray from UV point uv along `direction` (tangent space, u = x, v = y;
+    texel rows grow as v falls)."""
+    rows = hf.height.shape[0]
+    cols = hf.height.shape[1]
+    tray = _TexelRay()
+    tray.o = uv_to_texel(uv, cols, rows)
+    tray.d = wp.vec2(direction[0] * float(cols), -direction[1] * float(rows))
+    tray.inv_d = _safe_inverse(tray.d)
+    return tray
+
+
+@wp.func
 def _no_patch() -> _Patch:
     """A `_Patch` that matches no texel coordinates (the cache starts empty)."""
     patch = _Patch()
@@ -399,15 +430,11 @@ def _linear_march_max(hf: HeightField, uv0: wp.vec2, ray: wp.vec3, n: int) -> _B
     t1 = zb[0] / ray[2]
     nn = wp.max(n, 1)
     dt = (t1 - t0) / float(nn)
-    inv_dt = float(0.0)
-    if dt > 0.0:
-        inv_dt = 1.0 / dt
+    inv_dt = _safe_reciprocal(dt)
     inv_rz = 1.0 / ray[2]
     rows = hf.height.shape[0]
     cols = hf.height.shape[1]
-    o = uv_to_texel(uv0, cols, rows)  # the ray in texel coordinates: o + t·dtex
-    dtex = wp.vec2(ray[0] * float(cols), -ray[1] * float(rows))
-    inv_dtex = _safe_inverse(dtex)
+    tray = _texel_ray(hf, uv0, ray)
     top = hf.max_levels - 1
     read_level = wp.min(MAX_MIP_READ_LEVEL, top)
     level = read_level
@@ -432,7 +459,7 @@ def _linear_march_max(hf: HeightField, uv0: wp.vec2, ray: wp.vec3, n: int) -> _B
         k = int(i - 1)  # its last sample above the bound (i − 1: none)
         if dt > 0.0:
             # clamped as floats (no int overflow) and as ints (progress even for a NaN)
-            jf = (_cell_exit(cell, o, dtex, inv_dtex) - t0) * inv_dt
+            jf = (_cell_exit(cell, tray.o, tray.d, tray.inv_d) - t0) * inv_dt
             j = wp.clamp(int(wp.floor(wp.clamp(jf, float(i), float(nn)))), i, nn)
             kf = (cell.zmax * inv_rz - t0) * inv_dt - _STEP_MARGIN
             k = wp.clamp(int(wp.floor(wp.clamp(kf, float(i - 1), float(j)))), i - 1, j)
@@ -747,17 +774,13 @@ def _shadow_march_max(
     for soft = 1, and hf.max_levels ≥ 1."""
     n = steps + 1
     dt = _shadow_t_exit(hf, hit_z, light) / float(n)
-    inv_dt = float(0.0)
-    if dt > 0.0:
-        inv_dt = 1.0 / dt
+    inv_dt = _safe_reciprocal(dt)
     inv_lz = 1.0 / light[2]
     bias = SHADOW_BIAS * hf.scale
     rows = hf.height.shape[0]
     cols = hf.height.shape[1]
     lxy = wp.vec2(light[0], light[1])
-    o = uv_to_texel(hit_uv, cols, rows)  # the light ray in texel coordinates: o + t·dtex
-    dtex = wp.vec2(light[0] * float(cols), -light[1] * float(rows))
-    inv_dtex = _safe_inverse(dtex)
+    tray = _texel_ray(hf, hit_uv, light)
     top = hf.max_levels - 1
     read_level = wp.min(MAX_MIP_READ_LEVEL, top)
     level = read_level
@@ -774,7 +797,7 @@ def _shadow_march_max(
         k = int(steps + 1)  # its first sample above the bound (j + 1: none)
         if dt > 0.0:
             # clamped as floats (no int overflow) and as ints (progress even for a NaN)
-            jf = _cell_exit(cell, o, dtex, inv_dtex) * inv_dt
+            jf = _cell_exit(cell, tray.o, tray.d, tray.inv_d) * inv_dt
             j = wp.clamp(int(wp.floor(wp.clamp(jf, float(i), float(steps)))), i, steps)
             kf = (cell.zmax - hit_z) * inv_lz * inv_dt + _STEP_MARGIN
             k = wp.clamp(int(wp.floor(wp.clamp(kf, float(i - 1), float(j)))) + 1, i, j + 1)
