@@ -19,7 +19,8 @@ What is measured (every number after a warm-up, so kernel compilation is exclude
 * shade — 1920×1080, one sample per pixel, every mode, the brick scene of `bench_shade` (2×2
   plane, 512² height field, camera at 30°): ms/frame of the render kernel and Mpixels/s.
 * intersect — `check_self_intersections` of the ~1M / ~10M bumpy spheres against their
-  undisplaced spheres (FLIPPED test on): whole call and its phases, triangles/s.
+  undisplaced spheres (FLIPPED test on): whole call and its phases, triangles/s, with the
+  device's default pair search and then the other one.
 * bvh — `wp.Mesh` builds of the high meshes with every constructor and several leaf sizes:
   build and refit seconds, and the bare-ray throughput of the 4096² × 4 bake rays on each.
 * memory — on CUDA, the memory pool's high-water mark during each measurement (reset before it
@@ -564,32 +565,43 @@ def bench_shade(dev, sizes, report: Report, peak: PeakMemory, repeat: int) -> No
 
 
 def bench_intersect(dev, highs, report: Report, peak: PeakMemory, repeat: int) -> None:
-    from warpbump.intersect import check_self_intersections
+    """The whole check with the device's default pair search, then the other search on the same
+    meshes (the side-by-side behind `intersect.DEFAULT_PAIR_SEARCH`)."""
+    from warpbump.intersect import DEFAULT_PAIR_SEARCH, PAIR_SEARCHES, check_self_intersections
 
+    default = DEFAULT_PAIR_SEARCH["cuda" if dev.is_cuda else "cpu"]
+    searches = [default] + [s for s in PAIR_SEARCHES if s != default]
     small = procedural.bumpy_sphere(8, 16)
-    check_self_intersections(small, reference=procedural.uv_sphere(1.0, 8, 16), device=str(dev))  # compile
+    for search in searches:  # compile
+        check_self_intersections(
+            small, reference=procedural.uv_sphere(1.0, 8, 16), device=str(dev), pair_search=search
+        )
     for rings, mesh in highs:
         reference = procedural.uv_sphere(1.0, rings, 2 * rings)
-        peak.reset()
-        best = None
-        for _ in range(repeat):
-            r = check_self_intersections(mesh, reference=reference, device=str(dev))
-            if best is None or r.seconds < best.seconds:
-                best = r
-        kernel = best.timings.get("narrow")
-        report.emit(
-            section="intersect",
-            triangles=mesh.n_faces,
-            candidate_pairs=best.n_candidate_pairs,
-            intersecting_pairs=len(best.pairs),
-            flipped_faces=len(best.flipped_faces),
-            seconds=round(best.seconds, 4),
-            triangles_per_s=round(mesh.n_faces / best.seconds),
-            seconds_kernels=round(kernel, 4) if kernel is not None else None,
-            triangles_per_s_kernels=round(mesh.n_faces / kernel) if kernel else None,
-            phases={k: (round(v, 4) if isinstance(v, float) else v) for k, v in best.timings.items()},
-            peak_mib=peak.peak_mib(),
-        )
+        for search in searches:
+            peak.reset()
+            best = None
+            for _ in range(repeat):
+                r = check_self_intersections(mesh, reference=reference, device=str(dev), pair_search=search)
+                if best is None or r.seconds < best.seconds:
+                    best = r
+            kernel = best.timings.get("pairs")
+            report.emit(
+                section="intersect",
+                triangles=mesh.n_faces,
+                pair_search=search,
+                default=search == default,
+                bvh=f"{best.bvh_constructor}",
+                candidate_pairs=best.n_candidate_pairs,
+                intersecting_pairs=len(best.pairs),
+                flipped_faces=len(best.flipped_faces),
+                seconds=round(best.seconds, 4),
+                triangles_per_s=round(mesh.n_faces / best.seconds),
+                seconds_kernels=round(kernel, 4) if kernel is not None else None,
+                triangles_per_s_kernels=round(mesh.n_faces / kernel) if kernel else None,
+                phases={k: (round(v, 4) if isinstance(v, float) else v) for k, v in best.timings.items()},
+                peak_mib=peak.peak_mib(),
+            )
         del reference
 
 
@@ -688,12 +700,17 @@ def write_markdown(rows: list[dict], common: dict, path: str, command: str) -> N
         "Self-intersection",
         [
             ("triangles", lambda r: f"{r['triangles'] / 1e6:.2f} M"),
+            ("pair search", lambda r: r["pair_search"] + (" (default)" if r["default"] else "")),
             ("candidate pairs", lambda r: r["candidate_pairs"]),
             ("whole check s", lambda r: r["seconds"]),
-            ("Mtri/s", lambda r: round(r["triangles_per_s"] / 1e6, 1)),
-            ("kernels s", lambda r: r["seconds_kernels"]),
             (
-                "kernels Mtri/s",
+                "phases ms",
+                lambda r: " / ".join(f"{k} {1e3 * v:.1f}" for k, v in r["phases"].items() if k != "reruns"),
+            ),
+            ("Mtri/s", lambda r: round(r["triangles_per_s"] / 1e6, 1)),
+            ("pair search s", lambda r: r["seconds_kernels"]),
+            (
+                "pair search Mtri/s",
                 lambda r: (
                     round(r["triangles_per_s_kernels"] / 1e6, 1) if r["triangles_per_s_kernels"] else "—"
                 ),

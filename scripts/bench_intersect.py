@@ -7,7 +7,7 @@ tessellation as the reference (so the FLIPPED test runs too). A small mesh is ch
 kernel compilation is excluded; then the big mesh is checked `--repeat` times per BVH
 constructor. One JSON line per run and a "best" line per constructor: seconds (whole check), its
 phases (upload, prepare = device kernels for the centre / float32 BVH points / int32 indices /
-face flags, BVH build, narrow = the pair kernel and its read-back, host), triangles/s, candidate
+face flags, BVH build, pairs = the pair search kernels and their read-back, host), triangles/s, candidate
 pairs (narrow-phase tests) and the pairs found. A last line times `predict_folds` (NumPy) on the
 same displacement (``--no-predict`` skips it). Needs only warp and numpy.
 
@@ -131,9 +131,10 @@ def main() -> None:
                 "upload_seconds": t["upload"],
                 "prepare_seconds": t["prepare"],
                 "bvh_build_seconds": t["bvh"],
-                "narrow_phase_seconds": t["narrow"],
+                "pair_search": report.pair_search,
+                "pair_search_seconds": t["pairs"],
                 "host_seconds": t["host"],
-                "narrow_triangles_per_second": n / t["narrow"],
+                "pair_search_triangles_per_second": n / t["pairs"],
                 "candidate_pairs": report.n_candidate_pairs,
                 "intersecting_pairs": len(report.pairs),
                 "intersecting_faces": report.n_intersecting_faces,

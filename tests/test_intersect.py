@@ -12,9 +12,10 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from warpbump import procedural
+from warpbump import _warp, intersect, procedural
 from warpbump.intersect import (
     BVH_CONSTRUCTORS,
+    PAIR_SEARCHES,
     check_self_intersections,
     face_critical_strength,
     predict_folds,
@@ -26,6 +27,17 @@ from warpbump.types import InputError, IntersectionFlag
 INTERSECTING = int(IntersectionFlag.INTERSECTING)
 FLIPPED = int(IntersectionFlag.FLIPPED)
 DEGENERATE = int(IntersectionFlag.DEGENERATE)
+
+
+@pytest.fixture(
+    params=[(d, s) for d in _warp.device_names() for s in PAIR_SEARCHES], ids=lambda p: f"{p[0]}-{p[1]}"
+)
+def device(request, monkeypatch) -> str:
+    """Every device, with each pair search as the default there (the fused and the split
+    search must give the same reports)."""
+    name, search = request.param
+    monkeypatch.setitem(intersect.DEFAULT_PAIR_SEARCH, "cuda" if name.startswith("cuda") else "cpu", search)
+    return name
 
 
 def flagged(report, flag) -> set[int]:
@@ -645,9 +657,29 @@ def test_bvh_build_failure_is_an_input_error(device, monkeypatch):
         check_self_intersections(spike(True), device=device, bvh_constructor="cubql")
 
 
+def test_pair_searches_agree_and_windows(device, rng, monkeypatch):
+    """Fused and split search find the same pairs and count the same candidates, also when the
+    split search's candidates are gathered in windows that end inside a face's candidates."""
+    soup = triangle_soup(rng, 300, 0.08)
+    fused = check_self_intersections(soup, device=device, pair_search="fused")
+    split = check_self_intersections(soup, device=device, pair_search="split")
+    assert fused.pair_search == "fused" and split.pair_search == "split"
+    assert len(fused.pairs) > 50 and fused.n_candidate_pairs > 2 * len(fused.pairs)
+    assert_same_report(split, fused)
+    for window in (1, 7, 64):
+        monkeypatch.setattr(intersect, "CANDIDATE_WINDOW", window)
+        assert_same_report(check_self_intersections(soup, device=device, pair_search="split"), fused)
+    # a pair buffer overflow in the split search re-runs it with the exact size
+    small = check_self_intersections(soup, device=device, pair_search="split", pair_capacity=3)
+    assert small.timings["reruns"] == 1
+    assert_same_report(small, fused)
+    with pytest.raises(InputError, match="pair_search"):
+        check_self_intersections(soup, device=device, pair_search="brute")
+
+
 def test_timings_phases(device):
     report = check_self_intersections(spike(True), reference=spike(False), device=device)
-    assert set(report.timings) == {"upload", "prepare", "bvh", "narrow", "host", "reruns"}
+    assert set(report.timings) == {"upload", "prepare", "bvh", "pairs", "host", "reruns"}
     phases = sum(v for k, v in report.timings.items() if k != "reruns")
     assert all(report.timings[k] >= 0 for k in report.timings)
     assert phases == pytest.approx(report.seconds, rel=1e-6, abs=1e-6)

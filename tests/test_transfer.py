@@ -54,3 +54,21 @@ def test_upload_equals_a_plain_array(device, values, dtype, monkeypatch):
     want = wp.array(values.astype(scalar), dtype=dtype, device=device)
     assert got.shape == want.shape and got.dtype == want.dtype
     assert np.array_equal(got.numpy(), want.numpy())
+
+
+def test_upload_many_streams_several_arrays(device, monkeypatch, rng):
+    # pieces of all three arrays share the two buffers back to back (4 KiB: many pieces each)
+    monkeypatch.setattr(_transfer, "STAGING_BYTES", 4096)
+    monkeypatch.setattr(_transfer, "_staging", {})
+    monkeypatch.setattr(_transfer, "STAGE_CPU_FOR_TESTS", True)
+    positions = rng.normal(size=(777, 3))
+    faces = rng.integers(0, 777, size=(1201, 3))
+    empty = np.zeros((0, 3))
+    got = _transfer.upload_many(
+        [(positions, wp.vec3d), (faces, wp.vec3i), (empty, wp.vec3d), (positions, wp.vec3)], device
+    )
+    assert [a.dtype for a in got] == [wp.vec3d, wp.vec3i, wp.vec3d, wp.vec3]
+    assert np.array_equal(got[0].numpy(), positions)
+    assert np.array_equal(got[1].numpy(), faces.astype(np.int32))
+    assert got[2].shape == (0,)
+    assert np.array_equal(got[3].numpy(), positions.astype(np.float32))

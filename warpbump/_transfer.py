@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import itertools
 import threading
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -78,31 +79,47 @@ def upload(values: np.ndarray, dtype, device) -> wp.array:
     """`wp.array(values, dtype=dtype, device=device)` for `values` whose trailing axis matches a
     vector dtype (e.g. (N, 3) float64 → vec3 float32). On CUDA, values that need converting to
     the dtype's scalar type are converted as they stream through the pinned staging buffers."""
+    return upload_many([(values, dtype)], device)[0]
+
+
+def upload_many(items: Sequence[tuple[np.ndarray, object]], device) -> list[wp.array]:
+    """`upload` of several (values, dtype) at once: on CUDA their pieces stream through the two
+    staging buffers back to back, so the host copy of one piece overlaps the DMA of the one
+    before it, across arrays too (three 12 MB mesh arrays: the DMA of all but the last is
+    hidden)."""
     device = wp.get_device(device)
-    scalar = getattr(dtype, "_wp_scalar_type_", dtype)
-    target = np.dtype(wp.dtype_to_numpy(scalar))
-    inner = tuple(getattr(dtype, "_shape_", ()))
-    shape = values.shape[: values.ndim - len(inner)] if inner else values.shape
-    buffers = _staging_buffers(device) if _stages(device) and values.size else None
-    if buffers is None:
-        return wp.array(np.ascontiguousarray(values, dtype=target), dtype=dtype, device=device)
-    flat = np.ascontiguousarray(values).reshape(-1)
-    array = wp.empty(shape, dtype=dtype, device=device)
-    with _download_lock:
+    buffers = _staging_buffers(device) if _stages(device) else None
+    arrays: list[wp.array] = []
+    pieces = []  # (destination bytes, flat source, target dtype, first element, elements)
+    for values, dtype in items:
+        scalar = getattr(dtype, "_wp_scalar_type_", dtype)
+        target = np.dtype(wp.dtype_to_numpy(scalar))
+        inner = tuple(getattr(dtype, "_shape_", ()))
+        shape = values.shape[: values.ndim - len(inner)] if inner else values.shape
+        if buffers is None or values.size == 0:
+            arrays.append(wp.array(np.ascontiguousarray(values, dtype=target), dtype=dtype, device=device))
+            continue
+        flat = np.ascontiguousarray(values).reshape(-1)
+        array = wp.empty(shape, dtype=dtype, device=device)
+        arrays.append(array)
         dest = wp.array(ptr=array.ptr, dtype=wp.uint8, shape=(flat.size * target.itemsize,), device=device)
-        per_chunk = buffers[0].size // target.itemsize
-        in_use: list[wp.Event | None] = [None, None]  # last copy out of each buffer
-        for i, start in enumerate(range(0, flat.size, per_chunk)):
-            count = min(per_chunk, flat.size - start)
-            buffer = buffers[i % 2]
-            _wait(in_use[i % 2])
-            _copy_out(buffer.numpy()[: count * target.itemsize].view(target), flat[start : start + count])
+        per_piece = buffers[0].size // target.itemsize
+        for first in range(0, flat.size, per_piece):
+            pieces.append((dest, flat, target, first, min(per_piece, flat.size - first)))
+    if not pieces:
+        return arrays
+    with _download_lock:
+        in_use: list[wp.Event | None] = [None, None]  # last DMA out of each buffer
+        for n, (dest, flat, target, first, count) in enumerate(pieces):
+            buffer = buffers[n % 2]
+            _wait(in_use[n % 2])
+            _copy_out(buffer.numpy()[: count * target.itemsize].view(target), flat[first : first + count])
             nbytes = count * target.itemsize
-            wp.copy(dest, buffer, dest_offset=start * target.itemsize, src_offset=0, count=nbytes)
-            in_use[i % 2] = _mark(device)
+            wp.copy(dest, buffer, dest_offset=first * target.itemsize, src_offset=0, count=nbytes)
+            in_use[n % 2] = _mark(device)
         _wait(in_use[0])
         _wait(in_use[1])
-    return array
+    return arrays
 
 
 def _stages(device) -> bool:

@@ -32,7 +32,7 @@ import numpy as np
 import warp as wp
 
 from . import _warp
-from ._transfer import download, upload
+from ._transfer import download, upload, upload_many
 from .atlas import Dilation, UVRasterizer, _check_size, ensure_uvs
 from .kernels import bake as bake_kernels
 from .mesh import Mesh
@@ -396,8 +396,7 @@ def high_mesh_bvh(high: Mesh, config: BakeConfig, device) -> wp.Mesh:
     dev = _warp.resolve_device(device)
     constructor = config.bvh_constructor or DEFAULT_BVH[dev.is_cuda][0]
     leaf = DEFAULT_BVH[dev.is_cuda][1] if config.bvh_leaf_size is None else config.bvh_leaf_size
-    points = upload(high.positions, wp.vec3, dev)
-    indices = upload(high.faces.reshape(-1), wp.int32, dev)
+    points, indices = upload_many([(high.positions, wp.vec3), (high.faces.reshape(-1), wp.int32)], dev)
     mesh, mesh.constructor_name = _warp.build_mesh(points, indices, constructor=constructor, leaf_size=leaf)
     mesh.leaf_size = leaf
     return mesh

@@ -44,6 +44,7 @@ from .types import BVH_CONSTRUCTORS, InputError, IntersectionFlag, check_bvh_opt
 
 __all__ = [
     "BVH_CONSTRUCTORS",
+    "PAIR_SEARCHES",
     "FoldPrediction",
     "IntersectionReport",
     "check_self_intersections",
@@ -53,6 +54,24 @@ __all__ = [
 ]
 
 DEGENERATE_RELATIVE_AREA = 1.0e-10  # = kernels.intersect.DEGENERATE_RELATIVE_AREA (no Warp import here)
+
+PAIR_SEARCHES = ("fused", "split")
+"""How `check_self_intersections` finds the pairs (the same pairs either way; see
+`kernels.intersect`): "fused", one kernel with a thread per face doing the broad and the narrow
+phase, the faster on the CPU; "split", a broad-phase pass that writes the candidate pairs and a
+narrow phase with a thread per pair, 2.4× faster on an H100 (BENCHMARKS.md)."""
+
+DEFAULT_PAIR_SEARCH = {"cpu": "fused", "cuda": "split"}
+"""The pair search used when none is named, by device kind."""
+
+CANDIDATE_WINDOW = 1 << 25
+"""Candidate pairs held on the device at once by the split search (8 bytes each: 256 MiB);
+more are gathered and tested window by window."""
+PAIR_BLOCK_DIM = 64  # threads per block of the pair kernels (fastest of 64/128/256 on an H100)
+# (constructor, leaf size) of the BVH on CPU / CUDA when none is named (None: Warp's default
+# leaf size). On an H100 the split search's traversals ran 8 % faster on LBVH leaves of 1 than
+# of 4 (the 1M-triangle check: 78 M triangles/s against 74-76 M/s), which builds as fast.
+DEFAULT_BVH = {False: ("sah", None), True: ("lbvh", 1)}
 
 
 # ----------------------------------------------------------------------------- detection
@@ -72,10 +91,11 @@ class IntersectionReport:
         timings: seconds per phase: "upload" (positions, faces and reference positions to the
             device; zero-copy on the CPU), "prepare" (device kernels: bounding-box centre, float32
             BVH points, DEGENERATE/FLIPPED flags), "bvh" (the wp.Mesh build),
-            "narrow" (the broad + narrow phase kernel and the read-back of its results), "host"
-            (releasing the BVH, sorting the pairs, partner counts, INTERSECTING flags); and
-            "reruns" (pair-buffer overflows).
+            "pairs" (the pair search: broad and narrow phase kernels and the read-back of their
+            counts and pairs), "host" (releasing the BVH, sorting the pairs, partner counts,
+            INTERSECTING flags); and "reruns" (pair-buffer overflows).
         bvh_constructor: the Warp BVH builder used ("sah", "median", "lbvh", "cubql").
+        pair_search: how the pairs were found, one of `PAIR_SEARCHES`.
     """
 
     face_flags: np.ndarray
@@ -87,6 +107,7 @@ class IntersectionReport:
     n_candidate_pairs: int = 0
     timings: dict = field(default_factory=dict)
     bvh_constructor: str = ""
+    pair_search: str = ""
 
     def faces_with(self, flag: IntersectionFlag) -> np.ndarray:
         """Sorted ids of the faces that have `flag` set."""
@@ -126,6 +147,7 @@ class IntersectionReport:
             "pairs": self.pairs.tolist(),
             "timings": dict(self.timings),
             "bvh_constructor": self.bvh_constructor,
+            "pair_search": self.pair_search,
         }
 
 
@@ -141,6 +163,7 @@ def check_self_intersections(
     pair_capacity: int | None = None,
     bvh_constructor: str | None = None,
     bvh_leaf_size: int | None = None,
+    pair_search: str | None = None,
 ) -> IntersectionReport:
     """Find the self-intersections of `mesh` (rules in the module docstring).
 
@@ -154,16 +177,20 @@ def check_self_intersections(
         device: Warp device name (None: Warp's default device).
         pair_capacity: initial size of the device pair buffer (default max(1024, F)); on overflow
             the check re-runs once with the exact size needed.
-        bvh_constructor: Warp's BVH builder, one of `BVH_CONSTRUCTORS` (None: Warp's default,
+        bvh_constructor: Warp's BVH builder, one of `BVH_CONSTRUCTORS` (None: `DEFAULT_BVH`,
             "lbvh" on CUDA, "sah" on the CPU; "lbvh" on the CPU falls back to "sah", as Warp
             does). The result does not depend on it, only the time.
-        bvh_leaf_size: triangles per BVH leaf (None: Warp's default, 4; "cubql": 0 lets cuBQL
-            choose).
+        bvh_leaf_size: triangles per BVH leaf (None: 1 for the default LBVH on CUDA, else
+            Warp's default, 4; "cubql": 0 lets cuBQL choose).
+        pair_search: one of `PAIR_SEARCHES` (None: `DEFAULT_PAIR_SEARCH`, "split" on CUDA and
+            "fused" on the CPU). The
+            result does not depend on it, only the time and the memory (the split search holds
+            up to `CANDIDATE_WINDOW` candidate pairs on the device).
 
     Raises:
         InputError: not a Mesh, a reference with other faces, a bad capacity, device, BVH
-            constructor or leaf size, or a BVH that Warp cannot build (e.g. "cubql" where this
-            Warp build lacks cuBQL).
+            constructor, leaf size or pair search, or a BVH that Warp cannot build (e.g.
+            "cubql" where this Warp build lacks cuBQL).
     """
     if not isinstance(mesh, Mesh):
         raise InputError(f"check_self_intersections needs a Mesh, got {type(mesh).__name__}")
@@ -184,11 +211,13 @@ def check_self_intersections(
     ):
         raise InputError(f"pair_capacity must be a positive integer, got {pair_capacity!r}")
     check_bvh_options(bvh_constructor, bvh_leaf_size)
+    if pair_search is not None and pair_search not in PAIR_SEARCHES:
+        raise InputError(f"pair_search must be one of {', '.join(PAIR_SEARCHES)}, got {pair_search!r}")
 
     import warp as wp
 
     from . import _warp
-    from ._transfer import upload
+    from ._transfer import upload_many
     from .kernels import intersect as kern
 
     dev = _warp.resolve_device(device)
@@ -198,11 +227,14 @@ def check_self_intersections(
 
     with wp.ScopedDevice(dev):
         # upload: float64 positions (zero-copy views on the CPU) and int32 faces, converted on
-        # the way through pinned staging on CUDA (`_transfer.upload`)
+        # the way through pinned staging on CUDA (`_transfer.upload_many`)
         if dev.is_cuda:
-            points = upload(mesh.positions, wp.vec3d, dev)
-            faces = upload(mesh.faces, wp.vec3i, dev)
-            ref_points = upload(reference.positions, wp.vec3d, dev) if reference is not None else points
+            inputs = [(mesh.positions, wp.vec3d), (mesh.faces, wp.vec3i)]
+            if reference is not None:
+                inputs.append((reference.positions, wp.vec3d))
+            uploaded = upload_many(inputs, dev)
+            points, faces = uploaded[:2]
+            ref_points = uploaded[2] if reference is not None else points
         else:
             points = wp.array(mesh.positions, dtype=wp.vec3d, copy=False)
             faces = wp.array(mesh.faces.astype(np.int32), dtype=wp.vec3i)
@@ -236,35 +268,38 @@ def check_self_intersections(
         t_prepare = time.perf_counter()
 
         # keep `bvh` referenced until the kernels ran
+        default_constructor, default_leaf = DEFAULT_BVH[dev.is_cuda]
+        leaf = bvh_leaf_size
+        if leaf is None and bvh_constructor in (None, default_constructor):
+            leaf = default_leaf
         bvh, constructor = _warp.build_mesh(
-            points32, indices, constructor=bvh_constructor, leaf_size=bvh_leaf_size
+            points32, indices, constructor=bvh_constructor or default_constructor, leaf_size=leaf
         )
         wp.synchronize_device(dev)
         t_bvh = time.perf_counter()
 
+        search = pair_search or DEFAULT_PAIR_SEARCH["cuda" if dev.is_cuda else "cpu"]
+        find_pairs = _find_pairs_split if search == "split" else _find_pairs_fused
         capacity = int(pair_capacity) if pair_capacity is not None else max(1024, n_faces)
-        n_flagged = reruns = 0
+        reruns = 0
         while True:
             pairs = wp.empty(capacity, dtype=wp.vec2i)
-            wp.launch(
-                kern.find_intersecting_pairs,
-                dim=n_faces,
-                inputs=[bvh.id, points, bounds, faces, flags],
-                outputs=[pairs, counters],
-            )
-            totals = counters.numpy()  # the only sync of the narrow phase
-            n_pairs, n_candidates = int(totals[0]), int(totals[1])
-            n_flagged = max(n_flagged, int(totals[2]))
+            n_candidates = find_pairs(bvh, points, bounds, faces, flags, pairs, counters)
+            totals = counters.numpy()  # pairs, candidates (fused search), flagged faces
+            n_pairs = int(totals[0])
+            if n_candidates is None:
+                n_candidates = int(totals[1])
             if n_pairs <= capacity:
                 break
             capacity = n_pairs  # the pair set is deterministic: the exact size suffices
             reruns += 1
-            counters.zero_()  # the flagged count is kept on the host (n_flagged)
+            counters[0:2].zero_()
+        n_flagged = int(totals[2])
         pair_array = pairs[:n_pairs].numpy() if n_pairs else None
         face_flags = flags.numpy() if n_flagged else None
         if face_flags is not None and dev.is_cpu:
             face_flags = face_flags.copy()  # own the memory, not a view of the Warp buffer
-        t_narrow = time.perf_counter()
+        t_pairs = time.perf_counter()
         del bvh  # freed now (counted in "host"), not whenever the caller's frame ends
 
     if face_flags is None:
@@ -292,12 +327,64 @@ def check_self_intersections(
             "upload": t_upload - start,
             "prepare": t_prepare - t_upload,
             "bvh": t_bvh - t_prepare,
-            "narrow": t_narrow - t_bvh,
-            "host": end - t_narrow,
+            "pairs": t_pairs - t_bvh,
+            "host": end - t_pairs,
             "reruns": reruns,
         },
         bvh_constructor=constructor,
+        pair_search=search,
     )
+
+
+def _find_pairs_fused(bvh, points, bounds, faces, flags, pairs, counters) -> None:
+    """Queue the fused search (`kernels.intersect.find_intersecting_pairs`); it counts its
+    candidate pairs in counters[1]."""
+    import warp as wp
+
+    from .kernels import intersect as kern
+
+    wp.launch(
+        kern.find_intersecting_pairs,
+        dim=len(flags),
+        inputs=[bvh.id, points, bounds, faces, flags],
+        outputs=[pairs, counters],
+        block_dim=PAIR_BLOCK_DIM,
+    )
+
+
+def _find_pairs_split(bvh, points, bounds, faces, flags, pairs, counters) -> int:
+    """Queue the split search (`kernels.intersect.count_candidates`, a scan, then
+    `gather_candidates` and `check_candidates` per window of at most `CANDIDATE_WINDOW`
+    candidates); returns the number of candidate pairs (one read-back, to size the buffer)."""
+    import warp as wp
+
+    from .kernels import intersect as kern
+
+    n_faces = len(flags)
+    traverse = [bvh.id, points, bounds, faces, flags]
+    counts = wp.empty(n_faces, dtype=wp.int64)
+    wp.launch(kern.count_candidates, dim=n_faces, inputs=traverse, outputs=[counts], block_dim=PAIR_BLOCK_DIM)
+    ends = wp.empty(n_faces, dtype=wp.int64)
+    wp.utils.array_scan(counts, ends, inclusive=True)
+    total = int(ends[n_faces - 1 :].numpy()[0]) if n_faces else 0
+    candidates = wp.empty(min(total, CANDIDATE_WINDOW), dtype=wp.vec2i)
+    for start in range(0, total, CANDIDATE_WINDOW):
+        window = candidates[: min(CANDIDATE_WINDOW, total - start)]
+        wp.launch(
+            kern.gather_candidates,
+            dim=n_faces,
+            inputs=[*traverse, counts, ends, wp.int64(start)],
+            outputs=[window],
+            block_dim=PAIR_BLOCK_DIM,
+        )
+        wp.launch(
+            kern.check_candidates,
+            dim=len(window),
+            inputs=[window, points, faces],
+            outputs=[pairs, counters],
+            block_dim=PAIR_BLOCK_DIM,
+        )
+    return total
 
 
 def _degenerate(corners: np.ndarray) -> np.ndarray:

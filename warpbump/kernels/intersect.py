@@ -49,8 +49,16 @@ depend on the BVH constructor or its leaf size.
 
 Launch order (host: `warpbump.intersect.check_self_intersections`): `partial_bounds`,
 `reduce_bounds`, `bvh_points`, `prepare_faces` (int32 indices + per-face flags), ``wp.Mesh``,
-`find_intersecting_pairs`. ``counters`` (int64): [0] intersecting pairs, [1] candidate pairs,
-[2] flagged faces.
+then the pair search, one of two that find the same pairs:
+
+* fused (the CPU's): `find_intersecting_pairs`, one thread per face, broad and narrow phase
+  together;
+* split (CUDA's): `count_candidates`, an inclusive scan of the counts, `gather_candidates`
+  (candidate pairs into a buffer, in windows if they are many), `check_candidates` (one thread
+  per candidate pair).
+
+``counters`` (int64): [0] intersecting pairs, [1] candidate pairs (fused search only), [2]
+flagged faces.
 """
 
 import warp as wp
@@ -307,6 +315,22 @@ def single_bit(m: int) -> int:
 
 
 @wp.func
+def rotated_rows(m: wp.mat33d, k: int) -> wp.mat33d:
+    """Rows k, k+1, k+2 (mod 3) of m. Written with constant indices only: indexing a matrix by
+    a runtime value would put it in local memory (7 % slower narrow phase on an H100)."""
+    if k == 0:
+        return m
+    if k == 1:
+        return wp.mat33d(m[1, 0], m[1, 1], m[1, 2], m[2, 0], m[2, 1], m[2, 2], m[0, 0], m[0, 1], m[0, 2])
+    return wp.mat33d(m[2, 0], m[2, 1], m[2, 2], m[0, 0], m[0, 1], m[0, 2], m[1, 0], m[1, 1], m[1, 2])
+
+
+@wp.func
+def row(m: wp.mat33d, r: int) -> wp.vec3d:
+    return wp.vec3d(m[r, 0], m[r, 1], m[r, 2])
+
+
+@wp.func
 def shared_corners(
     p0: wp.vec3d, p1: wp.vec3d, p2: wp.vec3d, q0: wp.vec3d, q1: wp.vec3d, q2: wp.vec3d
 ) -> wp.vec2i:
@@ -355,25 +379,22 @@ def faces_intersect(
     b2 = (q2 - origin) * inv
     if shared == 0:
         return triangles_cross(a0, a1, a2, b0, b1, b2)
-    # gather corners of both faces, rotated so that the shared corner(s) come first
-    pi = wp.vec3i(0, 1, 2)
-    qj = wp.vec3i(0, 1, 2)
+    # the corners of both faces rotated so that the shared corner(s) come first (shared edge:
+    # the apex first); constant-index rotations keep the corners in registers
+    k = int(0)
+    l = int(0)
     if shared == 1:
         k = single_bit(mi)
         l = single_bit(mj)
-        pi = wp.vec3i(k, (k + 1) % 3, (k + 2) % 3)
-        qj = wp.vec3i(l, (l + 1) % 3, (l + 2) % 3)
     else:
         k = single_bit(7 ^ mi)  # the free (apex) corner
         l = single_bit(7 ^ mj)
-        pi = wp.vec3i(k, (k + 1) % 3, (k + 2) % 3)
-        qj = wp.vec3i(l, (l + 1) % 3, (l + 2) % 3)
-    pn = wp.mat33d(a0[0], a0[1], a0[2], a1[0], a1[1], a1[2], a2[0], a2[1], a2[2])
-    qn = wp.mat33d(b0[0], b0[1], b0[2], b1[0], b1[1], b1[2], b2[0], b2[1], b2[2])
+    pn = rotated_rows(wp.mat33d(a0[0], a0[1], a0[2], a1[0], a1[1], a1[2], a2[0], a2[1], a2[2]), k)
+    qn = rotated_rows(wp.mat33d(b0[0], b0[1], b0[2], b1[0], b1[1], b1[2], b2[0], b2[1], b2[2]), l)
     if shared == 1:
-        return vertex_pair_crosses(pn[pi[0]], pn[pi[1]], pn[pi[2]], qn[qj[1]], qn[qj[2]])
+        return vertex_pair_crosses(row(pn, 0), row(pn, 1), row(pn, 2), row(qn, 1), row(qn, 2))
     # shared edge: the shared vertices are fi's corners other than its apex; take them from fi
-    return edge_pair_overlaps(pn[pi[1]], pn[pi[2]], pn[pi[0]], qn[qj[0]])
+    return edge_pair_overlaps(row(pn, 1), row(pn, 2), row(pn, 0), row(qn, 0))
 
 
 # ----------------------------------------------------------------------------------- kernels
@@ -494,31 +515,10 @@ def prepare_faces(
         wp.atomic_add(counters, 2, wp.int64(1))
 
 
-@wp.kernel
-def find_intersecting_pairs(
-    mesh: wp.uint64,
-    points: wp.array(dtype=wp.vec3d),
-    bounds: wp.array(dtype=wp.vec3d),
-    faces: wp.array(dtype=wp.vec3i),
-    flags: wp.array(dtype=wp.uint8),
-    pairs: wp.array(dtype=wp.vec2i),
-    counters: wp.array(dtype=wp.int64),
-):
-    """One thread per face i.
-
-    mesh: the BVH of float32(points − centre of bounds) with the same faces. Every intersecting
-    pair (i, j), i < j, is appended to `pairs` at slot atomic_add(counters[0], 1) when the slot
-    is below the capacity (counters[0] may end above it: overflow, the host re-runs with a bigger
-    buffer). counters[1] sums the narrow-phase tests (candidate pairs) over all threads.
-    """
-    i = wp.tid()
-    if (wp.int32(flags[i]) & FLAG_DEGENERATE) != 0:
-        return
-    fi = faces[i]
-    p0 = points[fi[0]]
-    p1 = points[fi[1]]
-    p2 = points[fi[2]]
-    center = bounds_center(bounds)
+@wp.func
+def query_box(p0: wp.vec3d, p1: wp.vec3d, p2: wp.vec3d, center: wp.vec3d):
+    """(lower, upper) float32 query box of the triangle (p0, p1, p2) in the BVH's frame (points
+    − center), padded so that every face within float64 contact of it is a candidate."""
     a = p0 - center
     b = p1 - center
     c = p2 - center
@@ -533,18 +533,141 @@ def find_intersecting_pairs(
     pad = _PAD_REL * extent + _PAD_F32 * mag
     lo32 = wp.vec3(wp.float32(lo[0] - pad), wp.float32(lo[1] - pad), wp.float32(lo[2] - pad))
     hi32 = wp.vec3(wp.float32(hi[0] + pad), wp.float32(hi[1] + pad), wp.float32(hi[2] + pad))
-    capacity = wp.int64(pairs.shape[0])
+    return lo32, hi32
+
+
+@wp.func
+def is_degenerate(flags: wp.array(dtype=wp.uint8), f: int) -> bool:
+    return (wp.int32(flags[f]) & FLAG_DEGENERATE) != 0
+
+
+@wp.func
+def append_pair(pair: wp.vec2i, pairs: wp.array(dtype=wp.vec2i), counters: wp.array(dtype=wp.int64)):
+    """pairs[atomic_add(counters[0], 1)] = pair while that slot is below the capacity
+    (counters[0] may end above it: overflow, the host re-runs with a bigger buffer)."""
+    slot = wp.atomic_add(counters, 0, wp.int64(1))
+    if slot < wp.int64(pairs.shape[0]):
+        pairs[int(slot)] = pair
+
+
+@wp.kernel
+def find_intersecting_pairs(
+    mesh: wp.uint64,
+    points: wp.array(dtype=wp.vec3d),
+    bounds: wp.array(dtype=wp.vec3d),
+    faces: wp.array(dtype=wp.vec3i),
+    flags: wp.array(dtype=wp.uint8),
+    pairs: wp.array(dtype=wp.vec2i),
+    counters: wp.array(dtype=wp.int64),
+):
+    """The fused pair search (the CPU's): one thread per face i, broad and narrow phase together.
+
+    mesh: the BVH of float32(points − centre of bounds) with the same faces. Every intersecting
+    pair (i, j), i < j, is appended to `pairs` (`append_pair`). counters[1] sums the narrow-phase
+    tests (candidate pairs) over all threads.
+    """
+    i = wp.tid()
+    if is_degenerate(flags, i):
+        return
+    fi = faces[i]
+    p0 = points[fi[0]]
+    p1 = points[fi[1]]
+    p2 = points[fi[2]]
+    lo32, hi32 = query_box(p0, p1, p2, bounds_center(bounds))
     tested = int(0)
     j = int(0)
     query = wp.mesh_query_aabb(mesh, lo32, hi32)
     while wp.mesh_query_next(query, j):
-        if j > i:
-            if (wp.int32(flags[j]) & FLAG_DEGENERATE) == 0:
-                tested += 1
-                fj = faces[j]
-                if faces_intersect(p0, p1, p2, points[fj[0]], points[fj[1]], points[fj[2]]) != 0:
-                    slot = wp.atomic_add(counters, 0, wp.int64(1))
-                    if slot < capacity:
-                        pairs[int(slot)] = wp.vec2i(i, j)
+        if j > i and not is_degenerate(flags, j):
+            tested += 1
+            fj = faces[j]
+            if faces_intersect(p0, p1, p2, points[fj[0]], points[fj[1]], points[fj[2]]) != 0:
+                append_pair(wp.vec2i(i, j), pairs, counters)
     if tested > 0:
         wp.atomic_add(counters, 1, wp.int64(tested))
+
+
+@wp.kernel
+def count_candidates(
+    mesh: wp.uint64,
+    points: wp.array(dtype=wp.vec3d),
+    bounds: wp.array(dtype=wp.vec3d),
+    faces: wp.array(dtype=wp.vec3i),
+    flags: wp.array(dtype=wp.uint8),
+    counts: wp.array(dtype=wp.int64),
+):
+    """Split pair search, step 1 of 3 (CUDA): counts[i] = the candidates of face i, the faces
+    j > i whose boxes meet its query box (`query_box`), neither face degenerate.
+
+    Why split: fused, the BVH traversal runs at the narrow phase's register count (188
+    registers, 12.5 % occupancy on an H100); apart, the traversals take 46 registers (62.5 %)
+    and the narrow phase runs one pair per thread, without waiting for the slowest traversal
+    of its warp. On the 1M-triangle benchmark, count + gather + narrow took 4.8 ms against the
+    fused kernel's 11.6 ms (BENCHMARKS.md).
+    """
+    i = wp.tid()
+    n = wp.int64(0)
+    if not is_degenerate(flags, i):
+        fi = faces[i]
+        lo32, hi32 = query_box(points[fi[0]], points[fi[1]], points[fi[2]], bounds_center(bounds))
+        j = int(0)
+        query = wp.mesh_query_aabb(mesh, lo32, hi32)
+        while wp.mesh_query_next(query, j):
+            if j > i and not is_degenerate(flags, j):
+                n += wp.int64(1)
+    counts[i] = n
+
+
+@wp.kernel
+def gather_candidates(
+    mesh: wp.uint64,
+    points: wp.array(dtype=wp.vec3d),
+    bounds: wp.array(dtype=wp.vec3d),
+    faces: wp.array(dtype=wp.vec3i),
+    flags: wp.array(dtype=wp.uint8),
+    counts: wp.array(dtype=wp.int64),
+    ends: wp.array(dtype=wp.int64),
+    window_start: wp.int64,
+    candidates: wp.array(dtype=wp.vec2i),
+):
+    """Split pair search, step 2 of 3: the same traversal as `count_candidates`, writing face
+    i's candidates (i, j) to slots ends[i] − counts[i], ... (ends: the inclusive prefix sum of
+    counts), shifted by −window_start; only slots in [window_start, window_start +
+    len(candidates)) are written, and faces with none there return before traversing."""
+    i = wp.tid()
+    n = counts[i]
+    end = ends[i]
+    window_end = window_start + wp.int64(candidates.shape[0])
+    if n == wp.int64(0) or end <= window_start or end - n >= window_end:
+        return
+    slot = end - n - window_start
+    fi = faces[i]
+    lo32, hi32 = query_box(points[fi[0]], points[fi[1]], points[fi[2]], bounds_center(bounds))
+    j = int(0)
+    query = wp.mesh_query_aabb(mesh, lo32, hi32)
+    while wp.mesh_query_next(query, j):
+        if j > i and not is_degenerate(flags, j):
+            if slot >= wp.int64(0) and slot < wp.int64(candidates.shape[0]):
+                candidates[int(slot)] = wp.vec2i(i, j)
+            slot += wp.int64(1)
+
+
+@wp.kernel
+def check_candidates(
+    candidates: wp.array(dtype=wp.vec2i),
+    points: wp.array(dtype=wp.vec3d),
+    faces: wp.array(dtype=wp.vec3i),
+    pairs: wp.array(dtype=wp.vec2i),
+    counters: wp.array(dtype=wp.int64),
+):
+    """Split pair search, step 3 of 3: one thread per candidate pair, the narrow phase
+    (`faces_intersect`); intersecting pairs are appended to `pairs` (`append_pair`)."""
+    k = wp.tid()
+    pair = candidates[k]
+    fi = faces[pair[0]]
+    fj = faces[pair[1]]
+    hit = faces_intersect(
+        points[fi[0]], points[fi[1]], points[fi[2]], points[fj[0]], points[fj[1]], points[fj[2]]
+    )
+    if hit != 0:
+        append_pair(pair, pairs, counters)
