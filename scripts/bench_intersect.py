@@ -36,7 +36,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 import warp as wp
 
 from warpbump import _warp, procedural
-from warpbump.intersect import BVH_CONSTRUCTORS, check_self_intersections, predict_folds
+from warpbump.intersect import BVH_CONSTRUCTORS, PAIR_SEARCHES, check_self_intersections, predict_folds
 from warpbump.types import InputError
 
 
@@ -55,7 +55,12 @@ def main() -> None:
         choices=["default", *BVH_CONSTRUCTORS],
         help="BVH builder(s) to time, in turn (default: Warp's default for the device)",
     )
-    ap.add_argument("--bvh-leaf-size", type=int, default=None, help="triangles per leaf (default: Warp's)")
+    ap.add_argument(
+        "--bvh-leaf-size", type=int, default=None, help="triangles per leaf (default: the check's)"
+    )
+    ap.add_argument(
+        "--pair-search", choices=PAIR_SEARCHES, default=None, help="fused or split (default: the device's)"
+    )
     ap.add_argument("--no-predict", action="store_true", help="skip the predict_folds timing")
     args = ap.parse_args()
 
@@ -111,6 +116,7 @@ def main() -> None:
                     device=str(device),
                     bvh_constructor=constructor,
                     bvh_leaf_size=args.bvh_leaf_size,
+                    pair_search=args.pair_search,
                 )
             except InputError as exc:
                 print(
