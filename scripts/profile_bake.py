@@ -82,7 +82,8 @@ def trace_t_only_kernel(
 def texel_faces_only_kernel(
     uv_mesh: wp.uint64, uvs: wp.array(dtype=wp.vec2d), width: int, counts: wp.array(dtype=wp.int32)
 ):
-    """The UV-BVH part of `locate_samples_kernel` alone (its candidate count per texel)."""
+    """One UV-BVH query per texel alone (`raster.texel_faces`: what `locate_samples_kernel` did
+    before the per-tile face lists), with its candidate count per texel."""
     i = wp.tid()
     xy = bk.tile_texel(i, 0, width, 0)
     counts[i] = raster.texel_faces(uv_mesh, uvs, xy[0], xy[1], width, width).count
@@ -215,9 +216,20 @@ def main() -> None:
         rows.append(row)
         print(json.dumps(row), flush=True)
 
+    tile_faces = bake_module.tile_faces_buffer(texels, dev)
+    tiles = texels // int(bk.TILE_TEXELS)
+    measure(
+        "tile_faces",
+        launch(bk.tile_faces_kernel, tiles, [uv.bvh_id, uv.uvs, 0, size, size, tile_faces]),
+        kernel=bk.tile_faces_kernel,
+    )
     measure(
         "locate",
-        launch(bk.locate_samples_kernel, texels, [uv.bvh_id, uv.uvs, grid, 0, order, coverage, face, bary]),
+        launch(
+            bk.locate_samples_kernel,
+            texels,
+            [uv.bvh_id, uv.uvs, tile_faces, grid, 0, order, coverage, face, bary],
+        ),
         kernel=bk.locate_samples_kernel,
     )
     measure(

@@ -327,14 +327,16 @@ def test_texel_location_matches_the_per_sample_rasterizer(device, low, size):
         (procedural.uv_sphere(1.0, 8, 16), (37, 29)),  # seams, poles, border texels, partial tiles
         (procedural.plane(1.0, 2), (24, 24)),  # nearly every texel inside one face: the fast path
         (procedural.plane(1.0, 40), (16, 16)),  # ~12 faces per texel: past the register capacity
+        (procedural.uv_sphere(1.0, 8, 16), (200, 152)),  # tiles of 1-16 faces: the tile lists
     ],
-    ids=["sphere", "coarse_plane", "fine_plane"],
+    ids=["sphere", "coarse_plane", "fine_plane", "sphere_tiles"],
 )
 def test_located_samples_are_the_rasterizers_bit_for_bit(device, low, size, lanes, morton):
-    """`locate_samples_kernel` (one UV query per texel, the whole-texel shortcut) gives every
+    """`locate_samples_kernel` (its tile's UV faces, the whole-texel shortcut) gives every
     sub-sample exactly the rasteriser's face and barycentrics, in any sample layout."""
     import warp as wp
 
+    import warpbump.bake as bake_module
     from warpbump.kernels import bake as bake_kernels
 
     width, height = size
@@ -348,10 +350,18 @@ def test_located_samples_are_the_rasterizers_bit_for_bit(device, low, size, lane
     coverage = wp.empty((height, width), dtype=wp.uint8, device=device)
     face = wp.empty(texels * grid * grid, dtype=wp.int32, device=device)
     bary = wp.empty(texels * grid * grid, dtype=wp.vec2f, device=device)
+    tile_faces = bake_module.tile_faces_buffer(texels, device)
+    wp.launch(
+        bake_kernels.tile_faces_kernel,
+        dim=tiles_x * tiles_y,
+        inputs=[uv.bvh_id, uv.uvs, 0, width, height],
+        outputs=[tile_faces],
+        device=device,
+    )
     wp.launch(
         bake_kernels.locate_samples_kernel,
         dim=texels,
-        inputs=[uv.bvh_id, uv.uvs, grid, 0, order],
+        inputs=[uv.bvh_id, uv.uvs, tile_faces, grid, 0, order],
         outputs=[coverage, face, bary],
         device=device,
     )

@@ -35,6 +35,7 @@ from . import _warp
 from ._transfer import download, upload, upload_many
 from .atlas import Dilation, UVRasterizer, _check_size, ensure_uvs
 from .kernels import bake as bake_kernels
+from .kernels import raster
 from .mesh import Mesh
 from .tangents import compute_tangents
 from .types import GreenConvention, InputError, TangentBasis, check_bvh_options
@@ -184,8 +185,6 @@ def bake(
     # Compile (or load from the kernel cache) before the clock starts: throughput numbers should
     # describe tracing, not the one-off JIT.
     t_compile = time.perf_counter()
-    from .kernels import raster
-
     for module in (raster, bake_kernels):
         wp.load_module(module, device=dev)
     t_compile = time.perf_counter() - t_compile
@@ -221,6 +220,7 @@ def bake(
     n_samples = config.samples**2
     chunk_tiles, threads = _chunking(config, tile_rows, tiles_x * tile * tile * n_samples, dev)
     chunks = [(r, min(chunk_tiles, tile_rows - r)) for r in range(0, tile_rows, chunk_tiles)]
+    chunk_texels = chunk_tiles * tiles_x * tile * tile
     local = threading.local()
     stages = _StageTimer(dev)
     order = bake_kernels.SampleOrder()
@@ -234,7 +234,6 @@ def bake(
         texels = n_tile_rows * tiles_x * tile * tile
         buffers = getattr(local, "buffers", None)
         if buffers is None:
-            chunk_texels = chunk_tiles * tiles_x * tile * tile
             buffers = local.buffers = _sample_buffers(chunk_texels, n_samples, not fast_path, dev)
         n = texels * n_samples
         face, bary = buffers["face"][:n], buffers["bary"][:n]
@@ -246,10 +245,19 @@ def bake(
         # the per-texel kernels read the samples' locations and rays the same way
         texel_in = [n_samples, tile_row0, order, int(not fast_path)]
         with stages.time("locate"):
+            tile_faces = buffers["tile_faces"]
+            wp.launch(
+                bake_kernels.tile_faces_kernel,
+                dim=n_tile_rows * tiles_x,
+                inputs=[uv_layout.bvh_id, uv_layout.uvs, tile_row0, width, height],
+                outputs=[tile_faces],
+                device=dev,
+                block_dim=TEXEL_BLOCK_DIM,
+            )
             wp.launch(
                 bake_kernels.locate_samples_kernel,
                 dim=texels,
-                inputs=[uv_layout.bvh_id, uv_layout.uvs, config.samples, tile_row0, order],
+                inputs=[uv_layout.bvh_id, uv_layout.uvs, tile_faces, config.samples, tile_row0, order],
                 outputs=[out["coverage"], face, bary],
                 device=dev,
                 block_dim=TEXEL_BLOCK_DIM,
@@ -319,8 +327,14 @@ def bake(
         return min(height, (tile_row0 + n_tile_rows) * tile) - tile_row0 * tile
 
     done = 0
+    pooled = threads > 1 and len(chunks) > 1  # CPU worker threads allocate their own buffers
+    if not pooled:
+        # Allocated before the texel kernels' clock starts, as the bare-ray benchmark's buffers
+        # are: a CUDA memory pool hands its unused reserve back at every synchronisation (Warp
+        # keeps CUDA's default release threshold, 0), so these ~1 GB come from the driver anew.
+        local.buffers = _sample_buffers(chunk_texels, n_samples, not fast_path, dev)
     t_texels = time.perf_counter()
-    if threads > 1 and len(chunks) > 1:
+    if pooled:
         with ThreadPoolExecutor(max_workers=threads) as pool:
             for rows in pool.map(run_chunk, chunks):
                 done += rows
@@ -562,7 +576,14 @@ def _sample_buffers(texels: int, n_samples: int, per_sample_searches: bool, dev)
         "sample_rays": wp.empty(n if per_sample_searches else 1, dtype=wp.int32, device=dev),
         "repair_count": wp.zeros(1, dtype=wp.int32, device=dev),
         "repair_texels": wp.empty(texels, dtype=wp.int32, device=dev),
+        "tile_faces": tile_faces_buffer(texels, dev),
     }
+
+
+def tile_faces_buffer(texels: int, dev) -> wp.array:
+    """The per-tile UV face lists of a chunk of `texels` texels (`kernels.bake.tile_faces_kernel`)."""
+    tiles = texels // int(bake_kernels.TILE_TEXELS)
+    return wp.empty((tiles, 1 + int(raster.TILE_FACE_CAPACITY)), dtype=wp.int32, device=dev)
 
 
 def ray_slots(face: wp.array, uv: wp.array, t: wp.array) -> bake_kernels.RaySlots:

@@ -187,6 +187,7 @@ def high_normal(
 # far the most threads and the most time — stays as small as a bare ray query: as few registers
 # and as many threads per SM as the query itself allows, one ray per thread. Per-sample buffers
 # carry the work from one kernel to the next, at the slots of `sample_slot`:
+#   tile_faces_kernel      (per tile)   UV faces that may meet the tile's texels
 #   locate_samples_kernel  (per texel)  UV faces of the texel, each sample's face + barycentrics
 #   trace_rays_kernel      (per ray)    the common search (nearest hit along ±n), a ray per thread
 #   trace_samples_kernel   (per sample) or every other search (cage, outermost, back faces)
@@ -214,9 +215,29 @@ def sample_slot(texel: int, s: int, n_samples: int, lanes: int) -> int:
 
 
 @wp.kernel
+def tile_faces_kernel(
+    uv_mesh: wp.uint64,
+    uvs: wp.array(dtype=wp.vec2d),
+    tile_row0: int,
+    width: int,
+    height: int,
+    faces_of_tile: wp.array2d(dtype=wp.int32),
+):
+    """One thread per TILE×TILE tile of the chunk (row by row from tile row `tile_row0`): its UV
+    faces (`raster.tile_faces`) into row t of `faces_of_tile` ((tiles, 1 + TILE_FACE_CAPACITY)),
+    for `locate_samples_kernel`: one BVH query per tile instead of one per texel."""
+    t = wp.tid()
+    tiles_x = (width + TILE - 1) // TILE
+    x0 = (t % tiles_x) * TILE
+    y0 = (tile_row0 + t // tiles_x) * TILE
+    raster.tile_faces(uv_mesh, uvs, x0, y0, TILE, width, height, faces_of_tile, t)
+
+
+@wp.kernel
 def locate_samples_kernel(
     uv_mesh: wp.uint64,
     uvs: wp.array(dtype=wp.vec2d),
+    faces_of_tile: wp.array2d(dtype=wp.int32),
     n_grid: int,
     tile_row0: int,
     order: SampleOrder,
@@ -224,12 +245,12 @@ def locate_samples_kernel(
     sample_face: wp.array(dtype=wp.int32),
     sample_bary: wp.array(dtype=wp.vec2f),
 ):
-    """One thread per texel of the chunk (tile order): the texel's UV faces from one UV-BVH
-    query, then each of its n_grid² sub-samples located in them (the `kernels.raster` rules, bit
-    for bit); a texel with no sample inside a face but overlapping one is a conservative border
-    texel whose samples take that face's nearest points. Writes coverage[y, x] (0 empty,
-    1 inside, 2 border) and, per sample (`sample_slot`), the face (FACE_NONE outside) and
-    barycentrics."""
+    """One thread per texel of the chunk (tile order): the texel's UV faces from its tile's
+    (`tile_faces_kernel`, same chunk), then each of its n_grid² sub-samples located in them (the
+    `kernels.raster` rules, bit for bit); a texel with no sample inside a face but overlapping
+    one is a conservative border texel whose samples take that face's nearest points. Writes
+    coverage[y, x] (0 empty, 1 inside, 2 border) and, per sample (`sample_slot`), the face
+    (FACE_NONE outside) and barycentrics."""
     i = wp.tid()
     img_h = coverage.shape[0]
     img_w = coverage.shape[1]
@@ -241,7 +262,8 @@ def locate_samples_kernel(
         for s in range(n_samples):
             sample_face[sample_slot(i, s, n_samples, order.lanes)] = FACE_NONE
         return
-    candidates = raster.texel_faces(uv_mesh, uvs, x, y, img_w, img_h)
+    tile = i // TILE_TEXELS
+    candidates = raster.texel_faces_in_tile(uv_mesh, uvs, faces_of_tile, tile, x, y, img_w, img_h)
     if candidates.count == 1:
         only = candidates.faces[0]
         if raster.texel_inside_face(uvs, only, x, y, img_w, img_h):

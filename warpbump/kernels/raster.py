@@ -411,6 +411,82 @@ def texel_faces(
     return result
 
 
+# UV faces a tile of texels keeps for its texels (`tile_faces`, `texel_faces_in_tile`): a tile
+# meeting more falls back to one BVH query per texel (`texel_faces`).
+TILE_FACE_CAPACITY = wp.constant(16)
+
+
+@wp.func
+def tile_faces(
+    uv_mesh: wp.uint64,
+    uvs: wp.array(dtype=wp.vec2d),
+    x0: int,
+    y0: int,
+    size: int,
+    width: int,
+    height: int,
+    out: wp.array2d(dtype=wp.int32),
+    row: int,
+):
+    """One UV BVH query for the size×size texels from (x0, y0): out[row, 0] = the number of
+    faces of non-zero area whose boxes meet the block's padded square, out[row, 1 …] the first
+    TILE_FACE_CAPACITY of them (BVH order). The block's square contains each of its texels'
+    squares (also in float32), so these faces include every face `texel_faces` finds for any
+    of its texels; the per-texel tests are left to `texel_faces_in_tile`."""
+    lo = texel_lo(x0, y0 + size - 1, width, height)
+    hi = texel_hi(x0 + size - 1, y0, width, height)
+    pad = wp.vec3(QUERY_PAD, QUERY_PAD, 1.0)
+    lo_f = wp.vec3(wp.float32(lo[0]), wp.float32(lo[1]), 0.0) - pad
+    hi_f = wp.vec3(wp.float32(hi[0]), wp.float32(hi[1]), 0.0) + pad
+    count = int(0)
+    query = wp.mesh_query_aabb(uv_mesh, lo_f, hi_f)
+    f = int(0)
+    while wp.mesh_query_aabb_next(query, f):
+        if fixed_twice_area(uvs, f) == wp.int64(0):
+            continue  # contains no sample (`sample_in_face`)
+        if count < TILE_FACE_CAPACITY:
+            out[row, 1 + count] = f
+        count += 1
+    out[row, 0] = count
+
+
+@wp.func
+def texel_faces_in_tile(
+    uv_mesh: wp.uint64,
+    uvs: wp.array(dtype=wp.vec2d),
+    faces_of_tile: wp.array2d(dtype=wp.int32),
+    row: int,
+    x: int,
+    y: int,
+    width: int,
+    height: int,
+) -> TexelFaces:
+    """`texel_faces` of texel (x, y) from its tile's faces (row `row` of `tile_faces`'s output),
+    the same set without a BVH query: the faces of the tile whose triangle overlaps the texel's
+    square. (`texel_faces` tests exactly these faces, after a box test that every one of them
+    passes: a triangle meeting the square has a float32 box within QUERY_PAD of it.) A tile with
+    more than TILE_FACE_CAPACITY faces queries the BVH (`texel_faces`)."""
+    n = faces_of_tile[row, 0]
+    if n > TILE_FACE_CAPACITY:
+        return texel_faces(uv_mesh, uvs, x, y, width, height)
+    lo = texel_lo(x, y, width, height)
+    hi = texel_hi(x, y, width, height)
+    result = TexelFaces()
+    result.count = 0
+    for k in range(n):
+        f = faces_of_tile[row, 1 + k]
+        order = ccw_corners(uvs, f)
+        a = uvs[3 * f + order[0]]
+        b = uvs[3 * f + order[1]]
+        c = uvs[3 * f + order[2]]
+        if not triangle_overlaps_box(a, b, c, lo, hi):
+            continue
+        if result.count < TEXEL_FACE_CAPACITY:
+            result.faces[result.count] = f
+        result.count += 1
+    return result
+
+
 @wp.func
 def cover_texel_sample(
     uv_mesh: wp.uint64, uvs: wp.array(dtype=wp.vec2d), candidates: TexelFaces, p: wp.vec2d
