@@ -4,6 +4,7 @@ check and BVH builds, with procedural inputs (no downloads) and only warp + nump
     python scripts/bench_all.py --device cuda:0 --out bench-out      # the full set (GPU)
     python scripts/bench_all.py --quick                              # small inputs (CPU smoke)
     python scripts/bench_all.py --device cuda:0 --only bake shade    # some sections
+    python scripts/bench_all.py --device cuda:0 --no-tuning          # no block/layout sweeps
 
 What is measured (every number after a warm-up, so kernel compilation is excluded; best of
 `--repeat` runs; wall-clock seconds with the device synchronised):
@@ -339,7 +340,7 @@ def bare_rays_seconds(
 
 # ------------------------------------------------------------------------------ sections
 def bench_bake(
-    dev, highs, low, sizes, report: Report, peak: PeakMemory, repeat: int, sweep_layouts: bool
+    dev, highs, low, sizes, report: Report, peak: PeakMemory, repeat: int, sweep_layouts: bool, tuning: bool
 ) -> None:
     size = sizes["bake_size"]
     bake(highs[0][1], low, BakeConfig(size=64, samples=2, front=FRONT, rear=REAR, device=str(dev)))  # compile
@@ -362,9 +363,9 @@ def bench_bake(
             origins, directions = bake_rays(low, mesh, size, grid, dev)
             bare = bare_rays_seconds(mesh, origins, directions, dev, 3)
             bare_rays = 2 * origins.shape[0]
-            if dev.is_cuda and high is highs[0][1] and grid == max(sizes["bake_grids"]):
+            if tuning and dev.is_cuda and high is highs[0][1] and grid == max(sizes["bake_grids"]):
                 block_sizes(dev, high, low, config, mesh, origins, directions, report)
-            if sweep_layouts and high is highs[0][1]:
+            if tuning and sweep_layouts and high is highs[0][1]:
                 layouts(dev, high, low, config, mesh, report)
             del origins, directions
             secs = info["seconds"]
@@ -742,6 +743,11 @@ def main() -> None:
     ap.add_argument("--only", nargs="*", default=None, choices=["bake", "shade", "intersect", "bvh"])
     ap.add_argument("--quick", action="store_true", help="small inputs: a smoke test, not a measurement")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument(
+        "--no-tuning",
+        action="store_true",
+        help="skip the bake's block-size and sample-layout sweeps (the headline rows only)",
+    )
     ap.add_argument("--out", default=None, help="directory for bench_all.jsonl and bench_all.md")
     ap.add_argument("--bake-size", type=int, default=None, help="override the bake's texels per side")
     ap.add_argument("--bake-samples", type=int, nargs="*", default=None, help="override N of the N×N grids")
@@ -779,7 +785,9 @@ def main() -> None:
     highs = high_meshes(sizes["high_rings"], report) if set(sections) & {"bake", "intersect", "bvh"} else []
     if "bake" in sections:
         # the layout sweep: on GPUs (where it matters), and in the smoke run so that it runs here
-        bench_bake(dev, highs, low, sizes, report, peak, args.repeat, dev.is_cuda or args.quick)
+        bench_bake(
+            dev, highs, low, sizes, report, peak, args.repeat, dev.is_cuda or args.quick, not args.no_tuning
+        )
     if "shade" in sections:
         bench_shade(dev, sizes, report, peak, args.repeat)
     if "intersect" in sections:

@@ -6,6 +6,7 @@
 #   bash scripts/gpu_session.sh                    # benchmarks, bake profile, CUDA tests
 #   bash scripts/gpu_session.sh bench tests        # any of: bench profile ncu tests
 #   BENCH_ONLY="bake shade" bash scripts/gpu_session.sh bench   # some bench_all sections
+#   BENCH_ARGS=--no-tuning bash scripts/gpu_session.sh bench    # any other bench_all options
 set -u
 steps=${*:-bench profile tests}
 out=${OUT:-out}
@@ -19,7 +20,7 @@ for step in $steps; do
     bench)
         # shellcheck disable=SC2086
         timeout "${BENCH_TIMEOUT:-420}" python3 scripts/bench_all.py --device cuda:0 --out "$out" \
-            ${BENCH_ONLY:+--only $BENCH_ONLY} > "$out/bench_all.log" 2>&1
+            ${BENCH_ONLY:+--only $BENCH_ONLY} ${BENCH_ARGS:-} > "$out/bench_all.log" 2>&1
         echo "bench_all rc=$?" >> "$out/bench_all.log"
         tail -n 40 "$out/bench_all.log" ;;
     profile)
