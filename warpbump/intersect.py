@@ -59,7 +59,8 @@ PAIR_SEARCHES = ("fused", "split")
 """How `check_self_intersections` finds the pairs (the same pairs either way; see
 `kernels.intersect`): "fused", one kernel with a thread per face doing the broad and the narrow
 phase, the faster on the CPU; "split", a broad-phase pass that writes the candidate pairs and a
-narrow phase with a thread per pair, 2.4× faster on an H100 (BENCHMARKS.md)."""
+narrow phase with a thread per pair, whose kernels take half the fused kernel's time on an H100
+(BENCHMARKS.md)."""
 
 DEFAULT_PAIR_SEARCH = {"cpu": "fused", "cuda": "split"}
 """The pair search used when none is named, by device kind."""
@@ -69,8 +70,9 @@ CANDIDATE_WINDOW = 1 << 25
 more are gathered and tested window by window."""
 PAIR_BLOCK_DIM = 64  # threads per block of the pair kernels (fastest of 64/128/256 on an H100)
 # (constructor, leaf size) of the BVH on CPU / CUDA when none is named (None: Warp's default
-# leaf size). On an H100 the split search's traversals ran 8 % faster on LBVH leaves of 1 than
-# of 4 (the 1M-triangle check: 78 M triangles/s against 74-76 M/s), which builds as fast.
+# leaf size). On an H100 the split search ran a little faster on LBVH leaves of 1 than of 4
+# (the 1M-triangle check: 78 M triangles/s against 74-76 M/s; the counting pass 1.46 ms
+# against 1.53 ms), and such a tree builds as fast.
 DEFAULT_BVH = {False: ("sah", None), True: ("lbvh", 1)}
 
 

@@ -602,8 +602,8 @@ def count_candidates(
     Why split: fused, the BVH traversal runs at the narrow phase's register count (188
     registers, 12.5 % occupancy on an H100); apart, the traversals take 46 registers (62.5 %)
     and the narrow phase runs one pair per thread, without waiting for the slowest traversal
-    of its warp. On the 1M-triangle benchmark, count + gather + narrow took 4.8 ms against the
-    fused kernel's 11.6 ms (BENCHMARKS.md).
+    of its warp. On the 1M-triangle benchmark (H100), count + scan + gather + check took 4.6 ms
+    against the fused kernel's 9.0 ms (`scripts/profile_intersect.py`, BENCHMARKS.md).
     """
     i = wp.tid()
     n = wp.int64(0)
