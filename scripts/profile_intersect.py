@@ -116,7 +116,7 @@ def profile_tree(traverse: list, counters: wp.array, tree: dict, dev, repeat: in
     def row(kernel, fn, **extra):
         emit(section="kernel", kernel=kernel, **tree, seconds=round(best_time(fn, dev, repeat), 5), **extra)
 
-    fused = launcher(kern.find_intersecting_pairs, n_faces, traverse, [pairs, counters], block)
+    fused = launcher(kern.find_intersecting_pairs, n_faces, [*traverse, 0], [pairs, counters], block)
     row("find_intersecting_pairs (fused)", fused)
     row("count_candidates", launcher(kern.count_candidates, n_faces, traverse, [counts], block))
     row("array_scan", lambda: wp.utils.array_scan(counts, ends, inclusive=True))

@@ -677,6 +677,38 @@ def test_pair_searches_agree_and_windows(device, rng, monkeypatch):
         check_self_intersections(soup, device=device, pair_search="brute")
 
 
+def test_cpu_fused_search_in_chunks_on_threads(rng, monkeypatch):
+    """On the CPU the fused search runs face chunks on a thread pool, each thread with its own
+    pair buffer and counters: the merged report is the one-launch report, overflow included."""
+    import warp as wp
+
+    from warpbump.kernels import intersect as kern
+
+    soup = triangle_soup(rng, 300, 0.08)
+    whole = check_self_intersections(soup, device="cpu", pair_search="fused")
+    assert len(whole.pairs) > 50
+    launches = []
+    launch = wp.launch
+
+    def spy(kernel, *args, **kwargs):
+        if kernel is kern.find_intersecting_pairs:
+            launches.append((kwargs["dim"], kwargs["inputs"][-1]))
+        return launch(kernel, *args, **kwargs)
+
+    monkeypatch.setattr(wp, "launch", spy)
+    monkeypatch.setattr(intersect, "CPU_CHUNK_FACES", 7)
+    monkeypatch.setattr(intersect.os, "cpu_count", lambda: 3)
+    chunked = check_self_intersections(soup, device="cpu", pair_search="fused")
+    assert_same_report(chunked, whole)
+    # every face in exactly one chunk
+    assert sorted(first for _, first in launches) == list(range(0, 300, 7))
+    assert sum(dim for dim, _ in launches) == 300
+    # a full buffer in some thread: the total exceeds the capacity, the check re-runs once
+    small = check_self_intersections(soup, device="cpu", pair_search="fused", pair_capacity=20)
+    assert small.timings["reruns"] == 1
+    assert_same_report(small, whole)
+
+
 def test_timings_phases(device):
     report = check_self_intersections(spike(True), reference=spike(False), device=device)
     assert set(report.timings) == {"upload", "prepare", "bvh", "pairs", "host", "reruns"}

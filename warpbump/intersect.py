@@ -34,7 +34,10 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -68,6 +71,9 @@ DEFAULT_PAIR_SEARCH = {"cpu": "fused", "cuda": "split"}
 CANDIDATE_WINDOW = 1 << 25
 """Candidate pairs held on the device at once by the split search (8 bytes each: 256 MiB);
 more are gathered and tested window by window."""
+CPU_CHUNK_FACES = 16384
+"""Faces per launch of the fused search on the CPU, where chunks run on a thread pool (one
+thread per core); a mesh of at most this many faces is searched in one launch."""
 PAIR_BLOCK_DIM = 64  # threads per block of the pair kernels (fastest of 64/128/256 on an H100)
 # (constructor, leaf size) of the BVH on CPU / CUDA when none is named (None: Warp's default
 # leaf size). On an H100 the split search ran a little faster on LBVH leaves of 1 than of 4
@@ -339,19 +345,63 @@ def check_self_intersections(
 
 
 def _find_pairs_fused(bvh, points, bounds, faces, flags, pairs, counters) -> None:
-    """Queue the fused search (`kernels.intersect.find_intersecting_pairs`); it counts its
-    candidate pairs in counters[1]."""
+    """Run the fused search (`kernels.intersect.find_intersecting_pairs`); it counts its
+    candidate pairs in counters[1].
+
+    On the CPU, where Warp runs a launch on one thread (and releases the GIL), chunks of
+    `CPU_CHUNK_FACES` faces run on a thread pool, one thread per core. Each pool thread appends to
+    its own pair buffer and counters — Warp's CPU atomics are plain additions, not safe between
+    threads — merged into `pairs` and `counters` afterwards (the host sorts the pairs, so their
+    order does not matter; a thread's overflow makes the total exceed the capacity, and the
+    caller re-runs as on CUDA)."""
     import warp as wp
 
     from .kernels import intersect as kern
 
-    wp.launch(
-        kern.find_intersecting_pairs,
-        dim=len(flags),
-        inputs=[bvh.id, points, bounds, faces, flags],
-        outputs=[pairs, counters],
-        block_dim=PAIR_BLOCK_DIM,
-    )
+    n_faces = len(flags)
+    dev = flags.device
+    inputs = [bvh.id, points, bounds, faces, flags]
+    workers = 1 if dev.is_cuda else min(os.cpu_count() or 1, -(-n_faces // CPU_CHUNK_FACES))
+    if workers <= 1:
+        wp.launch(
+            kern.find_intersecting_pairs,
+            dim=n_faces,
+            inputs=[*inputs, 0],
+            outputs=[pairs, counters],
+            block_dim=PAIR_BLOCK_DIM,
+        )
+        return
+
+    local = threading.local()
+    buffers: list[tuple[wp.array, wp.array]] = []  # each pool thread's pairs and counters
+    lock = threading.Lock()
+
+    def search(first_face: int) -> None:
+        mine = getattr(local, "buffers", None)
+        if mine is None:
+            mine = (wp.empty(len(pairs), dtype=wp.vec2i, device=dev), wp.zeros(2, dtype=wp.int64, device=dev))
+            local.buffers = mine
+            with lock:
+                buffers.append(mine)
+        count = min(CPU_CHUNK_FACES, n_faces - first_face)
+        wp.launch(
+            kern.find_intersecting_pairs,
+            dim=count,
+            inputs=[*inputs, first_face],
+            outputs=list(mine),
+            device=dev,
+        )
+
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        list(pool.map(search, range(0, n_faces, CPU_CHUNK_FACES)))
+    n_pairs = n_candidates = 0
+    for thread_pairs, thread_counters in buffers:
+        found, tested = (int(v) for v in thread_counters.numpy())
+        if n_pairs + found <= len(pairs):
+            wp.copy(pairs, thread_pairs, dest_offset=n_pairs, count=found)
+        n_pairs += found
+        n_candidates += tested
+    counters[0:2].assign(np.array([n_pairs, n_candidates], dtype=np.int64))
 
 
 def _find_pairs_split(bvh, points, bounds, faces, flags, pairs, counters) -> int:

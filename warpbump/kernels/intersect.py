@@ -557,16 +557,18 @@ def find_intersecting_pairs(
     bounds: wp.array(dtype=wp.vec3d),
     faces: wp.array(dtype=wp.vec3i),
     flags: wp.array(dtype=wp.uint8),
+    first_face: int,
     pairs: wp.array(dtype=wp.vec2i),
     counters: wp.array(dtype=wp.int64),
 ):
-    """The fused pair search (the CPU's): one thread per face i, broad and narrow phase together.
+    """The fused pair search (the CPU's): one thread per face i = first_face + tid, broad and
+    narrow phase together (a launch may cover a range of the faces).
 
     mesh: the BVH of float32(points − centre of bounds) with the same faces. Every intersecting
     pair (i, j), i < j, is appended to `pairs` (`append_pair`). counters[1] sums the narrow-phase
     tests (candidate pairs) over all threads.
     """
-    i = wp.tid()
+    i = first_face + wp.tid()
     if is_degenerate(flags, i):
         return
     fi = faces[i]
