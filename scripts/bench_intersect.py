@@ -13,16 +13,19 @@ same displacement (``--no-predict`` skips it). Needs only warp and numpy.
 
     python scripts/bench_intersect.py [--device cuda:0] [--rings 512] [--segments 1024]
         [--amplitude 0.03] [--frequency 5] [--repeat 3]
-        [--bvh-constructor default|sah|median|lbvh|cubql ...] [--bvh-leaf-size N] [--no-predict]
+        [--bvh-constructor default|sah|median|lbvh|cubql ...] [--bvh-leaf-size N]
+        [--pair-search fused|split] [--threads N ...] [--no-predict]
 
 ``--bvh-constructor sah lbvh cubql`` compares builders on one mesh ("default" is Warp's choice:
 lbvh on CUDA, sah on the CPU); a builder this Warp cannot make is reported as an "error" line.
+``--threads 1 2`` compares CPU thread counts of the pair search in one run.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
+import itertools
 import json
 import os
 import platform
@@ -60,6 +63,13 @@ def main() -> None:
     )
     ap.add_argument(
         "--pair-search", choices=PAIR_SEARCHES, default=None, help="fused or split (default: the device's)"
+    )
+    ap.add_argument(
+        "--threads",
+        type=int,
+        nargs="*",
+        default=[None],
+        help="CPU threads of the pair search (default: one per core)",
     )
     ap.add_argument("--no-predict", action="store_true", help="skip the predict_folds timing")
     args = ap.parse_args()
@@ -105,7 +115,7 @@ def main() -> None:
         flush=True,
     )
 
-    for name in args.bvh_constructor:
+    for name, threads in itertools.product(args.bvh_constructor, args.threads):
         constructor = None if name == "default" else name
         best = None
         for run in range(args.repeat):
@@ -117,6 +127,7 @@ def main() -> None:
                     bvh_constructor=constructor,
                     bvh_leaf_size=args.bvh_leaf_size,
                     pair_search=args.pair_search,
+                    threads=threads,
                 )
             except InputError as exc:
                 print(
@@ -138,6 +149,7 @@ def main() -> None:
                 "prepare_seconds": t["prepare"],
                 "bvh_build_seconds": t["bvh"],
                 "pair_search": report.pair_search,
+                "threads": None if device.is_cuda else threads or os.cpu_count(),
                 "pair_search_seconds": t["pairs"],
                 "host_seconds": t["host"],
                 "pair_search_triangles_per_second": n / t["pairs"],

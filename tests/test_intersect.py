@@ -697,16 +697,22 @@ def test_cpu_fused_search_in_chunks_on_threads(rng, monkeypatch):
 
     monkeypatch.setattr(wp, "launch", spy)
     monkeypatch.setattr(intersect, "CPU_CHUNK_FACES", 7)
-    monkeypatch.setattr(intersect.os, "cpu_count", lambda: 3)
-    chunked = check_self_intersections(soup, device="cpu", pair_search="fused")
+    chunked = check_self_intersections(soup, device="cpu", pair_search="fused", threads=3)
     assert_same_report(chunked, whole)
     # every face in exactly one chunk
     assert sorted(first for _, first in launches) == list(range(0, 300, 7))
     assert sum(dim for dim, _ in launches) == 300
     # a full buffer in some thread: the total exceeds the capacity, the check re-runs once
-    small = check_self_intersections(soup, device="cpu", pair_search="fused", pair_capacity=20)
+    small = check_self_intersections(soup, device="cpu", pair_search="fused", pair_capacity=20, threads=3)
     assert small.timings["reruns"] == 1
     assert_same_report(small, whole)
+    # one thread: one launch over every face
+    launches.clear()
+    assert_same_report(check_self_intersections(soup, device="cpu", pair_search="fused", threads=1), whole)
+    assert launches == [(300, 0)]
+    for bad in (0, -2, 1.5, True, "2"):
+        with pytest.raises(InputError, match="threads"):
+            check_self_intersections(soup, device="cpu", threads=bad)
 
 
 def test_timings_phases(device):

@@ -32,6 +32,7 @@ continuous criterion 1 + d·κ ≤ 0 from estimated principal curvatures (resear
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
 import os
@@ -172,6 +173,7 @@ def check_self_intersections(
     bvh_constructor: str | None = None,
     bvh_leaf_size: int | None = None,
     pair_search: str | None = None,
+    threads: int | None = None,
 ) -> IntersectionReport:
     """Find the self-intersections of `mesh` (rules in the module docstring).
 
@@ -194,10 +196,11 @@ def check_self_intersections(
             "fused" on the CPU). The
             result does not depend on it, only the time and the memory (the split search holds
             up to `CANDIDATE_WINDOW` candidate pairs on the device).
+        threads: CPU threads of the fused search (None: one per core; ignored on CUDA).
 
     Raises:
-        InputError: not a Mesh, a reference with other faces, a bad capacity, device, BVH
-            constructor, leaf size or pair search, or a BVH that Warp cannot build (e.g.
+        InputError: not a Mesh, a reference with other faces, a bad capacity, thread count,
+            device, BVH constructor, leaf size or pair search, or a BVH that Warp cannot build (e.g.
             "cubql" where this Warp build lacks cuBQL).
     """
     if not isinstance(mesh, Mesh):
@@ -218,6 +221,10 @@ def check_self_intersections(
         or pair_capacity < 1
     ):
         raise InputError(f"pair_capacity must be a positive integer, got {pair_capacity!r}")
+    if threads is not None and (
+        isinstance(threads, bool) or not isinstance(threads, numbers.Integral) or threads < 1
+    ):
+        raise InputError(f"threads must be a positive integer, got {threads!r}")
     check_bvh_options(bvh_constructor, bvh_leaf_size)
     if pair_search is not None and pair_search not in PAIR_SEARCHES:
         raise InputError(f"pair_search must be one of {', '.join(PAIR_SEARCHES)}, got {pair_search!r}")
@@ -287,7 +294,11 @@ def check_self_intersections(
         t_bvh = time.perf_counter()
 
         search = pair_search or DEFAULT_PAIR_SEARCH["cuda" if dev.is_cuda else "cpu"]
-        find_pairs = _find_pairs_split if search == "split" else _find_pairs_fused
+        if search == "split":
+            find_pairs = _find_pairs_split
+        else:
+            workers = 1 if dev.is_cuda else int(threads or os.cpu_count() or 1)
+            find_pairs = functools.partial(_find_pairs_fused, workers=workers)
         capacity = int(pair_capacity) if pair_capacity is not None else max(1024, n_faces)
         reruns = 0
         while True:
@@ -344,12 +355,12 @@ def check_self_intersections(
     )
 
 
-def _find_pairs_fused(bvh, points, bounds, faces, flags, pairs, counters) -> None:
+def _find_pairs_fused(bvh, points, bounds, faces, flags, pairs, counters, workers: int = 1) -> None:
     """Run the fused search (`kernels.intersect.find_intersecting_pairs`); it counts its
     candidate pairs in counters[1].
 
-    On the CPU, where Warp runs a launch on one thread (and releases the GIL), chunks of
-    `CPU_CHUNK_FACES` faces run on a thread pool, one thread per core. Each pool thread appends to
+    With several `workers` (CPU threads: Warp runs a CPU launch on one thread and releases the
+    GIL), chunks of `CPU_CHUNK_FACES` faces run on a thread pool. Each pool thread appends to
     its own pair buffer and counters — Warp's CPU atomics are plain additions, not safe between
     threads — merged into `pairs` and `counters` afterwards (the host sorts the pairs, so their
     order does not matter; a thread's overflow makes the total exceed the capacity, and the
@@ -361,7 +372,7 @@ def _find_pairs_fused(bvh, points, bounds, faces, flags, pairs, counters) -> Non
     n_faces = len(flags)
     dev = flags.device
     inputs = [bvh.id, points, bounds, faces, flags]
-    workers = 1 if dev.is_cuda else min(os.cpu_count() or 1, -(-n_faces // CPU_CHUNK_FACES))
+    workers = min(workers, -(-n_faces // CPU_CHUNK_FACES))
     if workers <= 1:
         wp.launch(
             kern.find_intersecting_pairs,
