@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import functools
 import math
-import numbers
 import os
 import threading
 import time
@@ -44,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .mesh import Mesh, weld_positions
-from .types import BVH_CONSTRUCTORS, InputError, IntersectionFlag, check_bvh_options
+from .types import BVH_CONSTRUCTORS, InputError, IntersectionFlag, check_bvh_options, check_integer
 
 __all__ = [
     "BVH_CONSTRUCTORS",
@@ -215,16 +214,10 @@ def check_self_intersections(
                 f"reference {reference.name!r} must have the same faces as {mesh.name!r} "
                 "(the undisplaced mesh of the same topology)"
             )
-    if pair_capacity is not None and (
-        isinstance(pair_capacity, bool)
-        or not isinstance(pair_capacity, numbers.Integral)
-        or pair_capacity < 1
-    ):
-        raise InputError(f"pair_capacity must be a positive integer, got {pair_capacity!r}")
-    if threads is not None and (
-        isinstance(threads, bool) or not isinstance(threads, numbers.Integral) or threads < 1
-    ):
-        raise InputError(f"threads must be a positive integer, got {threads!r}")
+    if pair_capacity is not None:
+        check_integer(pair_capacity, "pair_capacity", 1)
+    if threads is not None:
+        check_integer(threads, "threads", 1)
     check_bvh_options(bvh_constructor, bvh_leaf_size)
     if pair_search is not None and pair_search not in PAIR_SEARCHES:
         raise InputError(f"pair_search must be one of {', '.join(PAIR_SEARCHES)}, got {pair_search!r}")

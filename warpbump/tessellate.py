@@ -38,7 +38,7 @@ import numbers
 import numpy as np
 
 from .mesh import Mesh, weld_positions
-from .types import InputError
+from .types import InputError, check_integer
 
 __all__ = ["DEFAULT_MAX_FACES", "tessellate"]
 
@@ -87,15 +87,15 @@ def tessellate(
     """
     if not isinstance(mesh, Mesh):
         raise InputError(f"tessellate needs a Mesh, got {type(mesh).__name__}")
-    max_levels = _check_int(max_levels, "max_levels", 0)
-    max_faces = _check_int(max_faces, "max_faces", 1)
+    max_levels = check_integer(max_levels, "max_levels", 0)
+    max_faces = check_integer(max_faces, "max_faces", 1)
     adaptive = edge_length is not None or texel_density is not None
     if levels is not None and adaptive:
         raise InputError("tessellate: give either levels (uniform) or edge_length/texel_density (adaptive)")
     if levels is None and not adaptive:
         raise InputError("tessellate: give levels, edge_length or texel_density")
     if levels is not None:
-        levels = _check_int(levels, "levels", 0)
+        levels = check_integer(levels, "levels", 0)
         if levels > max_levels:
             raise InputError(f"tessellate: levels={levels} exceeds max_levels={max_levels}")
     if edge_length is not None:
@@ -110,7 +110,9 @@ def tessellate(
             w, h = texel_density
         except (TypeError, ValueError):
             raise InputError(f"texel_density must be (width, height), got {texel_density!r}") from None
-        texels = np.array([_check_int(w, "texel_density width", 1), _check_int(h, "texel_density height", 1)])
+        texels = np.array(
+            [check_integer(w, "texel_density width", 1), check_integer(h, "texel_density height", 1)]
+        )
         mesh.require_uvs()
 
     positions, inverse = weld_positions(mesh.positions)
@@ -295,11 +297,3 @@ def _check_faces(n: int, max_faces: int) -> None:
             f"tessellate: the result would have {n} triangles, more than max_faces={max_faces}; "
             "use fewer levels or a coarser target"
         )
-
-
-def _check_int(value, what: str, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise InputError(f"{what} must be an integer, got {value!r}")
-    if value < minimum:
-        raise InputError(f"{what} must be ≥ {minimum}, got {value}")
-    return int(value)

@@ -7,6 +7,7 @@ libraries, so the kernels package and the CLI can both depend on it.
 from __future__ import annotations
 
 import enum
+import numbers
 
 import numpy as np
 
@@ -57,6 +58,19 @@ MIN_UV_AREA = 1e-12
 
 BVH_CONSTRUCTORS = ("sah", "median", "lbvh", "cubql")
 """Warp's BVH builders (``wp.Mesh(bvh_constructor=...)``) that warpbump accepts."""
+
+
+def check_integer(value, what: str, minimum: int) -> int:
+    """`value` as an int, if it is an integer (not a bool) ≥ `minimum`.
+
+    Raises:
+        InputError: naming `what`, for anything else.
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise InputError(f"{what} must be an integer, got {value!r}")
+    if value < minimum:
+        raise InputError(f"{what} must be ≥ {minimum}, got {value}")
+    return int(value)
 
 
 def check_bvh_options(constructor: str | None, leaf_size: int | None) -> None:

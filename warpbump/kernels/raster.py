@@ -383,15 +383,31 @@ def texel_hi(x: int, y: int, width: int, height: int) -> wp.vec2d:
 
 
 @wp.func
+def square_query_box(lo: wp.vec2d, hi: wp.vec2d):
+    """The float32 UV-BVH query box (lower, upper) of the UV square [lo, hi]: grown by QUERY_PAD
+    so that float32 rounding never drops a face that meets the square."""
+    pad = wp.vec3(QUERY_PAD, QUERY_PAD, 1.0)
+    lo_f = wp.vec3(wp.float32(lo[0]), wp.float32(lo[1]), 0.0) - pad
+    hi_f = wp.vec3(wp.float32(hi[0]), wp.float32(hi[1]), 0.0) + pad
+    return lo_f, hi_f
+
+
+@wp.func
+def face_overlaps_square(uvs: wp.array(dtype=wp.vec2d), f: int, lo: wp.vec2d, hi: wp.vec2d) -> bool:
+    """Whether UV face f meets the square [lo, hi] (`triangle_overlaps_box`, corners in
+    counter-clockwise order)."""
+    order = ccw_corners(uvs, f)
+    return triangle_overlaps_box(uvs[3 * f + order[0]], uvs[3 * f + order[1]], uvs[3 * f + order[2]], lo, hi)
+
+
+@wp.func
 def texel_faces(
     uv_mesh: wp.uint64, uvs: wp.array(dtype=wp.vec2d), x: int, y: int, width: int, height: int
 ) -> TexelFaces:
     """One UV BVH query for the whole texel (instead of one per sample)."""
     lo = texel_lo(x, y, width, height)
     hi = texel_hi(x, y, width, height)
-    pad = wp.vec3(QUERY_PAD, QUERY_PAD, 1.0)
-    lo_f = wp.vec3(wp.float32(lo[0]), wp.float32(lo[1]), 0.0) - pad
-    hi_f = wp.vec3(wp.float32(hi[0]), wp.float32(hi[1]), 0.0) + pad
+    lo_f, hi_f = square_query_box(lo, hi)
     result = TexelFaces()
     result.count = 0
     query = wp.mesh_query_aabb(uv_mesh, lo_f, hi_f)
@@ -399,11 +415,7 @@ def texel_faces(
     while wp.mesh_query_aabb_next(query, f):
         if fixed_twice_area(uvs, f) == wp.int64(0):
             continue  # contains no sample (`sample_in_face`)
-        order = ccw_corners(uvs, f)
-        a = uvs[3 * f + order[0]]
-        b = uvs[3 * f + order[1]]
-        c = uvs[3 * f + order[2]]
-        if not triangle_overlaps_box(a, b, c, lo, hi):
+        if not face_overlaps_square(uvs, f, lo, hi):
             continue
         if result.count < TEXEL_FACE_CAPACITY:
             result.faces[result.count] = f
@@ -435,9 +447,7 @@ def tile_faces(
     of its texels; the per-texel tests are left to `texel_faces_in_tile`."""
     lo = texel_lo(x0, y0 + size - 1, width, height)
     hi = texel_hi(x0 + size - 1, y0, width, height)
-    pad = wp.vec3(QUERY_PAD, QUERY_PAD, 1.0)
-    lo_f = wp.vec3(wp.float32(lo[0]), wp.float32(lo[1]), 0.0) - pad
-    hi_f = wp.vec3(wp.float32(hi[0]), wp.float32(hi[1]), 0.0) + pad
+    lo_f, hi_f = square_query_box(lo, hi)
     count = int(0)
     query = wp.mesh_query_aabb(uv_mesh, lo_f, hi_f)
     f = int(0)
@@ -475,11 +485,7 @@ def texel_faces_in_tile(
     result.count = 0
     for k in range(n):
         f = faces_of_tile[row, 1 + k]
-        order = ccw_corners(uvs, f)
-        a = uvs[3 * f + order[0]]
-        b = uvs[3 * f + order[1]]
-        c = uvs[3 * f + order[2]]
-        if not triangle_overlaps_box(a, b, c, lo, hi):
+        if not face_overlaps_square(uvs, f, lo, hi):
             continue
         if result.count < TEXEL_FACE_CAPACITY:
             result.faces[result.count] = f
@@ -543,9 +549,7 @@ def border_face(
                 best = f
                 best_d2 = d2
         return best
-    pad = wp.vec3(QUERY_PAD, QUERY_PAD, 1.0)
-    lo_f = wp.vec3(wp.float32(lo[0]), wp.float32(lo[1]), 0.0) - pad
-    hi_f = wp.vec3(wp.float32(hi[0]), wp.float32(hi[1]), 0.0) + pad
+    lo_f, hi_f = square_query_box(lo, hi)
     query = wp.mesh_query_aabb(uv_mesh, lo_f, hi_f)
     f = int(0)
     while wp.mesh_query_aabb_next(query, f):
