@@ -401,6 +401,20 @@ def face_overlaps_square(uvs: wp.array(dtype=wp.vec2d), f: int, lo: wp.vec2d, hi
 
 
 @wp.func
+def keep_if_overlapping(
+    faces: TexelFaces, uvs: wp.array(dtype=wp.vec2d), f: int, lo: wp.vec2d, hi: wp.vec2d
+) -> TexelFaces:
+    """`faces` with face f counted (and kept, while there is room) if it meets the texel's
+    square [lo, hi]: the per-face step of `texel_faces` and `texel_faces_in_tile`."""
+    result = faces
+    if face_overlaps_square(uvs, f, lo, hi):
+        if result.count < TEXEL_FACE_CAPACITY:
+            result.faces[result.count] = f
+        result.count += 1
+    return result
+
+
+@wp.func
 def texel_faces(
     uv_mesh: wp.uint64, uvs: wp.array(dtype=wp.vec2d), x: int, y: int, width: int, height: int
 ) -> TexelFaces:
@@ -415,11 +429,7 @@ def texel_faces(
     while wp.mesh_query_aabb_next(query, f):
         if fixed_twice_area(uvs, f) == wp.int64(0):
             continue  # contains no sample (`sample_in_face`)
-        if not face_overlaps_square(uvs, f, lo, hi):
-            continue
-        if result.count < TEXEL_FACE_CAPACITY:
-            result.faces[result.count] = f
-        result.count += 1
+        result = keep_if_overlapping(result, uvs, f, lo, hi)
     return result
 
 
@@ -484,12 +494,7 @@ def texel_faces_in_tile(
     result = TexelFaces()
     result.count = 0
     for k in range(n):
-        f = faces_of_tile[row, 1 + k]
-        if not face_overlaps_square(uvs, f, lo, hi):
-            continue
-        if result.count < TEXEL_FACE_CAPACITY:
-            result.faces[result.count] = f
-        result.count += 1
+        result = keep_if_overlapping(result, uvs, faces_of_tile[row, 1 + k], lo, hi)
     return result
 
 
