@@ -50,14 +50,16 @@ def test_folding_displacement_exits_1_with_report_and_screenshot(capsys, tmp_pat
         "--report",
         tmp_path / "r.json",
         "--screenshot",
-        tmp_path / "s.png",
+        tmp_path / "s.PNG",  # any case of the suffix
     )
     assert code == 1, out + err
+    flipped = int(out.split(" flipped")[0].rsplit(" ", 1)[1])  # "..., N flipped, ..."
     report = json.loads((tmp_path / "r.json").read_text())
     assert len(report["pairs"]) > 0
     assert report["prediction"]["predicted_fold_faces"] > 0
     assert 0 < report["prediction"]["largest_safe_scale_factor"] < 1
-    img = read_image(tmp_path / "s.png")
+    assert flipped == report["n_flipped_faces"]
+    img = read_image(tmp_path / "s.PNG")
     assert img.shape[0] > 100 and img.std() > 0.05  # a real picture, not a blank frame
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
     reds = (r > 0.3) & (r > 1.8 * g) & (r > 1.5 * b)

@@ -160,18 +160,26 @@ def test_bake_writes_every_map(capsys, tmp_path, meshes):
             ["shade", "{low}", "--maps", "{tmp}", "--out", "{tmp}/s.png", "--ortho", "2", "--fov", "30"],
             ["--fov"],
         ),
+        (["render", "scenes/bricks.toml", "--out", "{out}", "--samples", "3"], ["invalid choice"]),
+        (["demo", "--out", "{out}", "--bake-size", "0"], ["--bake-size"]),
+        (["info", "{short}"], ["line 2", "needs 3 numbers"]),
+        (["check", "{box}", "--height", "{tmp}/h.png", "--scale", "nan"], ["--scale", "finite"]),
+        (["render", "{tmp}"], ["directory"]),
+        (["check", "{box}", "--report", "{tmp}/r.json", "--screenshot", "{tmp}/s.gif"], ["PNG"]),
     ],
 )
 def test_bad_input_one_line_exit_2_nothing_written(capsys, tmp_path, meshes, argv, needles):
     (tmp_path / "corrupt.obj").write_text("v 0 0 zero\n")
     (tmp_path / "nan.obj").write_text("v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n")
     (tmp_path / "empty.obj").write_text("# no faces\nv 0 0 0\n")
+    (tmp_path / "short.obj").write_text("v 0 0 0\nv 1 0\nv 0 1 0\nf 1 2 3\n")
     nouv = save_mesh(procedural.plane(1.0, 2).replace(corner_uvs=None), tmp_path / "nouv.obj")
     subst = {
         "missing": tmp_path / "missing.obj",
         "corrupt": tmp_path / "corrupt.obj",
         "nan": tmp_path / "nan.obj",
         "empty": tmp_path / "empty.obj",
+        "short": tmp_path / "short.obj",
         "nouv": nouv,
         "out": tmp_path / "out",
         "tmp": tmp_path,
@@ -193,3 +201,86 @@ def test_console_script_has_no_traceback(tmp_path):
     )
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "not found" in proc.stderr
     assert proc.stdout == ""
+
+
+def test_failed_shade_keeps_the_existing_image(capsys, tmp_path, meshes):
+    """An AOV path that cannot be written is refused before rendering; the image already at
+    --out stays as it was and nothing new appears."""
+    maps_dir = tmp_path / "maps"
+    code, _, _ = run(capsys, "bake", "--high", meshes["high"], "--low", meshes["low"], "--out", maps_dir)
+    assert code == 0
+    (tmp_path / "a.png").write_bytes(b"the user's picture")
+    (tmp_path / "a_normal.exr").mkdir()
+    before = sorted(p.name for p in tmp_path.iterdir())
+    argv = ["shade", meshes["low"], "--maps", maps_dir, "--out", tmp_path / "a.png", "--size", "16x12"]
+    code, _, err = run(capsys, *argv, "--aovs")
+    assert_one_line_error(code, err, "a_normal.exr", "directory")
+    assert (tmp_path / "a.png").read_bytes() == b"the user's picture"
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    (tmp_path / "a_normal.exr").rmdir()
+    code, _, _ = run(capsys, *argv, "--aovs")
+    assert code == 0 and read_image(tmp_path / "a.png").shape == (12, 16, 3)
+    assert read_image(tmp_path / "a_normal.exr").shape == (12, 16, 3)
+
+
+def test_rebake_with_fewer_maps_leaves_no_stale_map_in_use(capsys, tmp_path, meshes):
+    """Maps left in a directory by an earlier bake are not read with a later one's (bake.json
+    lists its files), and maps of different sizes in one directory are an error."""
+    from warpbump.io.maps import load_maps
+
+    maps_dir = tmp_path / "maps"
+    bake = ["bake", "--high", meshes["high"], "--low", meshes["low"], "--out", maps_dir, "--quiet"]
+    assert run(capsys, *bake, "--size", 32, "--maps", "height", "horizon")[0] == 0
+    assert load_maps(maps_dir).horizon is not None
+    assert run(capsys, *bake, "--size", 16, "--maps", "height")[0] == 0
+    assert (maps_dir / "horizon_0_3.exr").exists()  # the earlier bake's file is still there ...
+    maps = load_maps(maps_dir)
+    assert maps.horizon is None and maps.height.shape == (16, 16)  # ... and not used
+    code, _, err = run(
+        capsys, "shade", meshes["low"], "--maps", maps_dir, "--out", tmp_path / "s.png", "--mode", "horizon"
+    )
+    assert_one_line_error(code, err, "horizon")
+    (maps_dir / "bake.json").unlink()  # without the list every file counts: sizes must agree
+    code, _, err = run(capsys, "shade", meshes["low"], "--maps", maps_dir, "--out", tmp_path / "s.png")
+    assert_one_line_error(code, err, "32×32", "16×16")
+
+
+def test_bake_auto_uv_saves_the_unwrapped_low_mesh(capsys, tmp_path, meshes):
+    """`--auto-uv` bakes into an xatlas atlas and writes the low mesh with it, so the maps can
+    be used: shading that mesh works, shading the UV-less original is a clear error."""
+    nouv = save_mesh(procedural.uv_sphere(1.0, 8, 16).replace(corner_uvs=None), tmp_path / "nouv.obj")
+    high = save_mesh(procedural.bumpy_sphere(rings=32, segments=64), tmp_path / "high.obj")
+    maps_dir = tmp_path / "maps"
+    code, out, _ = run(
+        capsys, "bake", "--high", high, "--low", nouv, "--out", maps_dir, "--size", 64, "--auto-uv", "--quiet"
+    )
+    assert code == 0 and "low_unwrapped.obj" in out
+    info = json.loads((maps_dir / "bake.json").read_text())
+    assert "low_unwrapped.obj" in info["files"] and info["low"]["uv_source"] == "xatlas"
+    shade = ["shade", "--maps", maps_dir, "--out", tmp_path / "s.png", "--size", "24x18"]
+    assert run(capsys, shade[0], maps_dir / "low_unwrapped.obj", *shade[1:])[0] == 0
+    code, _, err = run(capsys, shade[0], nouv, *shade[1:])
+    assert_one_line_error(code, err, "no texture coordinates", "low_unwrapped.obj")
+
+
+def test_render_into_a_blocked_layout_is_a_one_line_error(capsys, tmp_path):
+    """A file where the scene's renders/ directory goes: exit 2, no traceback."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "renders").write_text("in the way")
+    code, _, err = run(
+        capsys, "render", "scenes/bricks.toml", "--out", out, "--size", "8x6", "--modes", "normal"
+    )
+    assert_one_line_error(code, err, "renders", "in the way")
+
+
+def test_out_of_memory_is_a_one_line_error(capsys, monkeypatch, meshes):
+    """A job too big for the machine's memory (numpy's MemoryError) ends in one line, exit 2."""
+    import warpbump.cli as cli
+
+    def too_big(*_args, **_kwargs):
+        np.empty((1 << 62,), np.uint8)  # numpy refuses at once: it can never be allocated
+
+    monkeypatch.setitem(cli.COMMANDS, "info", too_big)
+    code, _, err = run(capsys, "info", meshes["box"])
+    assert_one_line_error(code, err, "out of memory")

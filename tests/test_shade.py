@@ -302,3 +302,53 @@ def test_interpolation_setting_only_affects_raycast(bricks):
     np.testing.assert_array_equal(a.color, b.color)
     c = bricks.render(cam, LIGHTS, ShadeConfig(mode="displacement_raycast", interpolation="constant"))
     assert np.abs(c.color - a.color).max() > 0.05
+
+
+@pytest.mark.parametrize(
+    ("mesh", "shape", "subdivision"),
+    [
+        (procedural.uv_sphere(1.0, 16, 32), (300, 300), 1),  # not a power of two: scaled estimate
+        (procedural.rounded_box(), (128, 96), 2),
+        (procedural.engraved_box(), (96, 96), 1),  # base faces finer than a texel: the bound
+        (PLANE, (64, 64), 2),
+    ],
+)
+def test_micro_mesh_estimate_tracks_the_tessellation(mesh, shape, subdivision):
+    """`estimated_micro_faces` against the real micro-mesh: within 3 % below, at most twice over."""
+    from warpbump.microsurface import estimated_micro_faces
+    from warpbump.tessellate import tessellate
+
+    rows, cols = shape
+    actual = tessellate(mesh, texel_density=(cols * subdivision, rows * subdivision), max_levels=24).n_faces
+    estimate = estimated_micro_faces(mesh, shape, subdivision)
+    assert 0.97 * actual <= estimate <= 2.0 * actual, (estimate, actual)
+    assert estimated_micro_faces(mesh, shape, subdivision, limit=actual / 4) is None
+
+
+def test_ground_truth_steps_down_its_micro_mesh_to_fit_and_says_so(bricks, monkeypatch):
+    """A height map too large for the micro-mesh limit at the asked subdivision renders at a
+    coarser one (reported in info and a note); one too large even at one vertex per texel is a
+    clear error before anything is built."""
+    import warpbump.shade as shade_module
+    from warpbump.microsurface import fitting_subdivision
+    from warpbump.tessellate import tessellate
+
+    h, _ = bricks.maps.height.shape
+    at = {s: tessellate(PLANE, texel_density=(h * s, h * s), max_levels=24).n_faces for s in (1, 2)}
+    assert fitting_subdivision(PLANE, (h, h), 2, max_faces=2 * at[2]) == 2
+    assert fitting_subdivision(PLANE, (h, h), 2, max_faces=2 * at[1]) == 1
+    with pytest.raises(InputError, match="even at one vertex per texel"):
+        fitting_subdivision(PLANE, (h, h), 2, max_faces=at[1] // 2)
+
+    monkeypatch.setattr(shade_module, "MAX_MICRO_FACES", 2 * at[1])
+    cam = camera_at(40, 16, 12)
+    img = Renderer(PLANE, bricks.maps, device="cpu", micro_subdivision=2).render(
+        cam, LIGHTS, dataclasses.replace(ShadeConfig(), mode="ground_truth")
+    )
+    assert img.info["micro_subdivision"] == 1 and img.info["micro_faces"] == at[1]
+    assert "1 vertex/texel (of 2 asked)" in img.info["notes"][0]
+    monkeypatch.setattr(shade_module, "MAX_MICRO_FACES", at[1] // 2)
+    with pytest.raises(InputError, match="smaller height map"):
+        Renderer(PLANE, bricks.maps, device="cpu").render(
+            cam, LIGHTS, dataclasses.replace(ShadeConfig(), mode="ground_truth")
+        )

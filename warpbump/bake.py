@@ -137,6 +137,8 @@ class MapSet:
         fallback: (H, W) bool, texels that used the closest-point fallback.
         horizon: (H, W, K) horizon elevation angles in radians (K directions) or None.
         info: settings, ranges, statistics and timings (the JSON sidecar).
+        unwrapped_low: the low mesh with the UV atlas the maps were baked in, when the bake made
+            that atlas (`auto_uv`); None when the low mesh brought its own UVs.
     """
 
     normal_tangent: np.ndarray | None
@@ -147,6 +149,7 @@ class MapSet:
     fallback: np.ndarray
     horizon: np.ndarray | None = None
     info: dict = field(default_factory=dict)
+    unwrapped_low: Mesh | None = None
 
 
 ProgressCallback = Callable[[int, int], None]
@@ -361,6 +364,8 @@ def bake(
     t_texels = t_trace - t_texels
 
     result, rays = _finish(out, config, maps, front, rear, width, height, dev)
+    if atlas_info.source == "xatlas":
+        result.unwrapped_low = low
     t_end = time.perf_counter()
     result.info.update(
         {

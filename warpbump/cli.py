@@ -16,9 +16,9 @@ from pathlib import Path
 from .types import BorderMode, GreenConvention, InputError, WarpbumpError
 
 EPILOG = """\
-conventions: UV (0,0) is the bottom-left of a texture, image row 0 is its top; normal maps are
-linear (never sRGB), rgb = n/2 + 1/2, OpenGL green (+Y up) unless --green dx.
-Run 'warpbump COMMAND --help' for the options of a command."""
+conventions: UV (0,0) is the bottom-left of a texture, image row 0 is its top;
+normal maps are linear (never sRGB), rgb = n/2 + 1/2, OpenGL green (+Y up)
+unless --green dx. Run 'warpbump COMMAND --help' for the options of a command."""
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -317,7 +317,9 @@ def build_parser() -> argparse.ArgumentParser:
     rs.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: the scene's)")
     rs.add_argument("--modes", nargs="+", default=None, help="render only these modes")
     rs.add_argument("--size", default=None, metavar="WxH", help="override the image size")
-    rs.add_argument("--samples", type=int, default=None, help="override the samples per pixel (N×N)")
+    rs.add_argument(
+        "--samples", type=int, choices=(1, 2, 4, 8), default=None, help="override the samples per pixel (N×N)"
+    )
     rs.add_argument("--bake-size", type=int, default=None, help="override the bake's texture size")
     rs.add_argument("--force", action="store_true", help="bake again even if the maps are up to date")
 
@@ -326,7 +328,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="run the built-in showcase scene (no input files needed) and say where the pictures are",
         description="Bake a bumpy sphere onto a plain one, render it in every shading mode (and the "
         "ray-traced ground truth) from the front and along a turntable, and report each mode's error. "
-        "About a minute on two CPU cores; seconds on a GPU.",
+        "One and a half to two minutes on two CPU cores; seconds on a GPU.",
     )
     demo.add_argument("--out", default="warpbump-demo", help="output directory (default ./warpbump-demo)")
     demo.add_argument("--size", default="320x240", help="image size (default 320x240)")
@@ -526,6 +528,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise InputError(f"demo output {out} exists and is not a directory")
     size = _size_arg(args.size)
+    if args.bake_size < 1:
+        raise InputError(f"--bake-size must be ≥ 1, got {args.bake_size}")
     start = time.perf_counter()
     with resources.as_file(resources.files("warpbump") / "scenes" / "showcase.toml") as path:
         scene = load_scene(path)
@@ -595,6 +599,8 @@ def cmd_bake(args: argparse.Namespace) -> int:
         f"miss {i['miss_percent']:.3f}%, {i['rays_cast'] / 1e6:.2f} Mrays in {i['seconds']['total']:.2f} s "
         f"({i['mrays_per_second']:.2f} Mrays/s) on {i['device']} ({i['device_name']})"
     )
+    if maps.unwrapped_low is not None:
+        print(f"{out / 'low_unwrapped.obj'}: the low mesh with the xatlas UV atlas these maps use")
     return 0
 
 
@@ -608,6 +614,8 @@ def cmd_check(args: argparse.Namespace) -> int:
     for path in (args.report, args.screenshot, args.save_mesh):
         if path:
             check_output_dir(path)
+    if args.screenshot and Path(args.screenshot).suffix.lower() != ".png":
+        raise InputError(f"--screenshot writes a PNG: name it .png, got {args.screenshot}")
     if args.save_mesh and Path(args.save_mesh).suffix.lower() not in MESH_EXTENSIONS:
         raise InputError(
             f"--save-mesh: unsupported mesh format {Path(args.save_mesh).suffix or '(none)'}; "
@@ -630,7 +638,9 @@ def cmd_check(args: argparse.Namespace) -> int:
     if args.subdivide is not None and args.subdivide < 0:
         raise InputError(f"--subdivide must be ≥ 0 levels, got {args.subdivide}")
     mid_level = 0.0 if args.mid_level is None else args.mid_level
-    if args.height is not None and (args.scale is None or not math.isfinite(args.scale)):
+    if args.scale is not None and not math.isfinite(args.scale):
+        raise InputError(f"--scale must be a finite number of mesh units, got {args.scale}")
+    if args.height is not None and args.scale is None:
         raise InputError("--height needs --scale (mesh units)")
     start = time.perf_counter()
     mesh = load_mesh(args.mesh)
@@ -685,12 +695,14 @@ def cmd_check(args: argparse.Namespace) -> int:
             show=args.show,
             title=Path(args.mesh).name,
         )
+    from .types import IntersectionFlag
+
+    flipped = int(np.count_nonzero(report.face_flags & IntersectionFlag.FLIPPED))
     folds = "" if prediction is None else f", {int(np.count_nonzero(predicted))} predicted-fold faces"
     print(
         f"{args.mesh}: {mesh.n_faces} faces, {report.n_intersecting_faces} intersecting faces in "
-        f"{len(report.pairs)} pairs{folds}, {elapsed:.2f} s on {report.device}"
+        f"{len(report.pairs)} pairs, {flipped} flipped{folds}, {elapsed:.2f} s on {report.device}"
     )
-    from .types import IntersectionFlag
 
     # a folded (flipped) surface is as broken as an intersecting one; degenerate faces are only reported
     broken = (report.face_flags & (IntersectionFlag.INTERSECTING | IntersectionFlag.FLIPPED)) != 0
@@ -718,7 +730,7 @@ def cmd_shade(args: argparse.Namespace) -> int:
 
     from .encoding import linear_to_srgb
     from .io import images
-    from .io.files import check_output_dir
+    from .io.files import atomic_outputs, check_output_dir
     from .io.maps import load_maps
     from .io.meshes import load_mesh
     from .shade import Camera, Light, ShadeConfig, ShadingMode, shade
@@ -728,7 +740,11 @@ def cmd_shade(args: argparse.Namespace) -> int:
         raise InputError("--fov is for perspective cameras; --ortho sets the film height instead")
     if out.suffix.lower() not in (".png", ".exr"):
         raise InputError(f"unsupported image format {out.suffix or '(none)'} for {out}; use .png or .exr")
-    check_output_dir(out)
+    stem = out.with_suffix("")
+    aovs = ("depth", "normal", "uv", "shadow") if args.aovs else ()
+    aov_paths = [Path(f"{stem}_{aov}.exr") for aov in aovs]
+    for path in [out, *aov_paths]:  # before any work
+        check_output_dir(path)
     try:
         width, height = (int(v) for v in args.size.lower().split("x"))
     except ValueError:
@@ -765,31 +781,21 @@ def cmd_shade(args: argparse.Namespace) -> int:
         mode=ShadingMode(args.mode), shadows=args.shadows, toksvig=args.toksvig, device=args.device
     )
     image = shade(mesh, maps, camera, lights, config)
-    files = {out: linear_to_srgb(image.color) if out.suffix.lower() == ".png" else image.color}
+    files = [linear_to_srgb(image.color) if out.suffix.lower() == ".png" else image.color]
     if args.aovs:
-        stem = out.with_suffix("")
         depth = np.where(np.isfinite(image.depth), image.depth, 0.0).astype(np.float32)
-        files.update(
-            {
-                Path(f"{stem}_depth.exr"): depth,
-                Path(f"{stem}_normal.exr"): image.normal,
-                Path(f"{stem}_uv.exr"): np.dstack([image.uv, np.zeros_like(image.uv[..., :1])]),
-                Path(f"{stem}_shadow.exr"): image.shadow,
-            }
-        )
-    written = []
-    try:
-        for path, data in files.items():
-            images.write_image(path, data, **({"bit_depth": 8} if path.suffix.lower() == ".png" else {}))
-            written.append(path)
-    except BaseException:
-        for path in written:
-            path.unlink(missing_ok=True)
-        raise
+        uv = np.dstack([image.uv, np.zeros_like(image.uv[..., :1])])
+        files += [depth, image.normal, uv, image.shadow]
+    # all or nothing: a failed write leaves every earlier file as it was
+    with atomic_outputs([out, *aov_paths]) as temps:
+        for tmp, data in zip(temps, files, strict=True):
+            images.write_image(tmp, data, **({"bit_depth": 8} if tmp.suffix.lower() == ".png" else {}))
     print(
         f"{out}: {width}×{height} {args.mode} render in {1000 * image.info['seconds']:.1f} ms "
         f"on {image.info['device']} ({image.info['device_name']})"
     )
+    for note in image.info.get("notes", []):
+        print(f"note: {note}")
     return 0
 
 
@@ -846,9 +852,8 @@ def cmd_render(args: argparse.Namespace) -> int:
 
     scene = load_scene(args.scene)
     size = _size_arg(args.size) if args.size else None
-    for name, value in (("--samples", args.samples), ("--bake-size", args.bake_size)):
-        if value is not None and value < 1:
-            raise InputError(f"{name} must be ≥ 1, got {value}")
+    if args.bake_size is not None and args.bake_size < 1:
+        raise InputError(f"--bake-size must be ≥ 1, got {args.bake_size}")
     if args.bake_size is not None and scene.bake is None:
         raise InputError(f"--bake-size: scene {scene.name!r} has no [bake]")
     if args.device:
@@ -901,6 +906,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"warpbump {args.command}: interrupted", file=sys.stderr)
         return 130
+    except MemoryError:  # numpy's _ArrayMemoryError too: the job is too big for this machine
+        print(
+            f"warpbump {args.command}: error: out of memory; use a smaller size or fewer samples",
+            file=sys.stderr,
+        )
+        return 2
 
 
 def _one_line(exc: BaseException) -> str:

@@ -167,8 +167,9 @@ class Mesh:
         """The corner UVs, or an `InputError` telling the user how to get some."""
         if self.corner_uvs is None:
             raise InputError(
-                f"mesh {self.name!r} has no texture coordinates; unwrap it, or pass auto_uv "
-                "(--auto-uv) to generate an atlas with xatlas"
+                f"mesh {self.name!r} has no texture coordinates: give it a UV atlas first (`warpbump "
+                "bake --auto-uv` unwraps a low mesh with xatlas and saves it beside the maps as "
+                "low_unwrapped.obj; in Python, atlas.ensure_uvs(mesh, auto_uv=True))"
             )
         return self.corner_uvs
 

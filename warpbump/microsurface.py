@@ -13,7 +13,12 @@ from __future__ import annotations
 import numpy as np
 
 from .mesh import Mesh
+from .tessellate import DEFAULT_MAX_FACES
 from .types import InputError
+
+# `fitting_subdivision` estimates the micro-mesh from a tessellation this many times coarser
+# along u and v (so with about 1/16 of the triangles), where the map is large enough for it
+_TRIAL_COARSENING = 4
 
 
 def bilinear(image: np.ndarray, uv: np.ndarray, wrap: bool) -> np.ndarray:
@@ -35,6 +40,64 @@ def bilinear(image: np.ndarray, uv: np.ndarray, wrap: bool) -> np.ndarray:
     top = img[ys[0], xs[0]] * (1 - tx) + img[ys[0], xs[1]] * tx
     bottom = img[ys[1], xs[0]] * (1 - tx) + img[ys[1], xs[1]] * tx
     return top * (1 - ty) + bottom * ty
+
+
+def estimated_micro_faces(
+    base: Mesh, shape: tuple[int, int], subdivision: int, limit: float | None = None
+) -> int | None:
+    """About how many triangles `displaced_micro_mesh` makes of `base` for an (H, W) = `shape`
+    height map at `subdivision`, or None once that is surely over `limit`.
+
+    From a trial tessellation `_TRIAL_COARSENING` = c times coarser along u and v (about 1/c² of
+    the work; it stops early past limit/c²). A base face the trial splits into n triangles gets
+    n·c² (once triangles are smaller than their base face, their number grows with the density
+    squared: exact for power-of-two densities, within a few percent else); one the trial leaves
+    whole gets 4^⌈log₂ L⌉ ≤ c², L its longest UV edge in texels at full density (an upper bound,
+    up to about twice the truth for faces near a texel's size; exact for finer ones)."""
+    from .tessellate import tessellate
+
+    rows, cols = shape
+    density = np.array([cols * subdivision, rows * subdivision])
+    c = _TRIAL_COARSENING if density.min() >= 64 * _TRIAL_COARSENING else 1
+    coarse = tuple(int(d) for d in density // c)
+    cap = 2**62 if limit is None else max(base.n_faces, int(limit // (c * c)) + 1)
+    try:
+        trial = tessellate(base, texel_density=coarse, max_levels=24, max_faces=cap)
+    except InputError:
+        if limit is None:
+            raise
+        return None
+    children = np.bincount(trial.face_polygons, minlength=base.n_faces)
+    uv = base.corner_uvs
+    edges = (np.roll(uv, -1, axis=1) - uv) * density  # (F, 3, 2) in texels at full density
+    longest = np.sqrt(np.einsum("fkc,fkc->fk", edges, edges).max(axis=1))
+    whole = np.minimum(4.0 ** np.ceil(np.log2(np.maximum(longest, 1.0))), c * c)
+    faces = int(np.where(children > 1, children * c * c, whole).sum())
+    return None if limit is not None and faces > limit else faces
+
+
+def fitting_subdivision(
+    base: Mesh, shape: tuple[int, int], subdivision: int, max_faces: int = DEFAULT_MAX_FACES
+) -> int:
+    """The largest micro-mesh subdivision ≤ `subdivision` whose estimated triangle count
+    (`estimated_micro_faces`, with 5 % to spare) fits `max_faces` for an (H, W) = `shape`
+    height map on `base`. The ground truth uses it so that a large map costs resolution of the
+    micro-mesh (reported) rather than the render.
+
+    Raises InputError, before any large allocation, when even one vertex per texel does not
+    fit."""
+    if subdivision < 1:
+        raise InputError("subdivision must be ≥ 1")
+    base.require_uvs()
+    budget = 0.95 * max_faces
+    for s in range(subdivision, 0, -1):
+        if estimated_micro_faces(base, shape, s, limit=budget) is not None:
+            return s
+    raise InputError(
+        f"ground truth: a {shape[1]}×{shape[0]} height map on {base.name or 'this mesh'} needs more "
+        f"than {max_faces / 1e6:.0f} M micro-mesh triangles even at one vertex per texel; render "
+        "ground_truth with a smaller height map (bake at a smaller size)"
+    )
 
 
 def displaced_micro_mesh(

@@ -83,7 +83,7 @@ def _run(scene: Scene, options: RunOptions, say: Progress, out: Path) -> dict:
     timings["meshes"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    maps, maps_info = _scene_maps(scene, meshes, out, options, device, say)
+    maps, maps_info = _scene_maps(scene, meshes, out, options, device, say, "ground_truth" in modes)
     timings["maps"] = time.perf_counter() - t
     report["maps"] = maps_info
 
@@ -153,7 +153,7 @@ def _texel_size(mesh: Mesh, size: int) -> float:
 
 
 # -------------------------------------------------------------------------------- maps
-def _scene_maps(scene, meshes, out, options, device, say):
+def _scene_maps(scene, meshes, out, options, device, say, ground_truth: bool):
     from .io.maps import load_maps
     from .shade import SurfaceMaps
 
@@ -178,6 +178,11 @@ def _scene_maps(scene, meshes, out, options, device, say):
         if options.device:
             kwargs["device"] = options.device
         config = BakeConfig(**kwargs)
+        if ground_truth:  # a bake too large for the ground truth's micro-mesh fails before baking
+            from .microsurface import fitting_subdivision
+
+            shape = (config.height or config.size, config.size)
+            fitting_subdivision(meshes[scene.render.mesh], shape, scene.render.micro_subdivision)
         cage = meshes[scene.bake.cage] if scene.bake.cage else None
         say(f"baking {scene.bake.high} → {scene.bake.low} at {config.size}² × {config.samples**2} spp")
         result = bake(meshes[scene.bake.high], meshes[scene.bake.low], config, cage=cage)
@@ -242,6 +247,7 @@ def _bake_key(scene: Scene, options: RunOptions) -> str:
 # ----------------------------------------------------------------------------- render
 def _render_all(scene, renderer, lights, modes, out, artefacts, options, renders, say) -> list[dict]:
     from .encoding import linear_to_srgb
+    from .io.files import make_directory
     from .io.images import write_image
     from .shade import Camera, ShadeConfig, ShadingMode
 
@@ -252,6 +258,7 @@ def _render_all(scene, renderer, lights, modes, out, artefacts, options, renders
         output = dataclasses.replace(output, samples=options.samples)
     material = scene.material
     done = []
+    said: set[str] = set()  # notes are the same for every view: each is said once
     for cam_spec in scene.cameras:
         views = cam_spec.camera_kwargs(output)
         for frame, cam_kwargs in enumerate(views):
@@ -267,10 +274,14 @@ def _render_all(scene, renderer, lights, modes, out, artefacts, options, renders
                     }
                 )
                 img = renderer.render(camera, lights, config)
+                for note in img.info.get("notes", []):
+                    if note not in said:
+                        said.add(note)
+                        say(note)
                 images[mode] = img
                 if "renders" in artefacts:
                     path = out / "renders" / f"{view}_{mode}.{output.format}"
-                    path.parent.mkdir(parents=True, exist_ok=True)
+                    make_directory(path.parent)
                     if output.format == "png":
                         write_image(path, linear_to_srgb(img.color), bit_depth=8)
                     else:
@@ -278,6 +289,8 @@ def _render_all(scene, renderer, lights, modes, out, artefacts, options, renders
                 if "aovs" in artefacts:
                     _write_aovs(out / "aovs" / f"{view}_{mode}", img)
                 done.append({"view": view, "mode": mode, "ms": 1000 * img.info["seconds"]})
+                if "micro_subdivision" in img.info:
+                    done[-1]["micro_subdivision"] = img.info["micro_subdivision"]
             say(f"rendered {view}: {len(modes)} mode(s)")
             renders[view] = images
             if "sheet" in artefacts and len(images) > 1:
@@ -289,9 +302,10 @@ def _render_all(scene, renderer, lights, modes, out, artefacts, options, renders
 
 
 def _write_aovs(stem: Path, img) -> None:
+    from .io.files import make_directory
     from .io.images import write_image
 
-    stem.parent.mkdir(parents=True, exist_ok=True)
+    make_directory(stem.parent)
     depth = np.where(np.isfinite(img.depth), img.depth, 0.0).astype(np.float32)
     write_image(f"{stem}_depth.exr", depth)
     write_image(f"{stem}_normal.exr", img.normal)

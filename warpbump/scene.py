@@ -1970,6 +1970,8 @@ def load_scene(path) -> Scene:
     """
     path_arg = str(path)
     file = Path(path)
+    if file.is_dir():
+        raise InputError(f"scene path is a directory, not a file: {path_arg}")
     if not file.is_file():
         raise InputError(f"scene file not found: {path_arg}")
     try:

@@ -27,8 +27,13 @@ from .kernels import heightmodes
 from .kernels import shade as shade_kernels
 from .mesh import Mesh
 from .tangents import compute_tangents
+from .tessellate import DEFAULT_MAX_FACES
 from .textures import build_max_mip, build_mip_texture
 from .types import InputError
+
+MAX_MICRO_FACES = DEFAULT_MAX_FACES
+"""The most triangles the ground truth's micro-mesh may have: a larger height map gets fewer
+micro-mesh vertices per texel than `ShadeConfig.micro_subdivision` asks (and a note says so)."""
 
 
 class ShadingMode(str, enum.Enum):
@@ -390,34 +395,41 @@ class Renderer:
         wp.synchronize_device(dev)
         elapsed = time.perf_counter() - start
         color, depth, normal, uv, shadow = (a.numpy() for a in out)
-        return Image(
-            color,
-            depth,
-            normal,
-            uv,
-            shadow,
-            info={
-                "mode": mode.value,
-                "seconds": elapsed,
-                "device": dev.alias,
-                "device_name": dev.name,
-                "width": camera.width,
-                "height": camera.height,
-                "samples": camera.samples,
-            },
-        )
+        info = {
+            "mode": mode.value,
+            "seconds": elapsed,
+            "device": dev.alias,
+            "device_name": dev.name,
+            "width": camera.width,
+            "height": camera.height,
+            "samples": camera.samples,
+        }
+        if mode == ShadingMode.GROUND_TRUTH:
+            info["micro_subdivision"] = micro["subdivision"]
+            info["micro_faces"] = micro["mesh"].n_faces
+            if micro["subdivision"] < self.micro_subdivision:
+                rows, cols = self.maps.height.shape
+                info["notes"] = [
+                    f"ground truth: micro-mesh at {micro['subdivision']} vertex/texel "
+                    f"(of {self.micro_subdivision} asked): more would pass the "
+                    f"{MAX_MICRO_FACES / 1e6:g} M triangle limit for a {cols}×{rows} height map"
+                ]
+        return Image(color, depth, normal, uv, shadow, info=info)
 
     def micro_mesh(self) -> dict:
         """The ground truth's displaced micro-mesh on the device (built once)."""
         if self._micro is None:
-            from .microsurface import displaced_micro_mesh
+            from .microsurface import displaced_micro_mesh, fitting_subdivision
 
+            subdivision = fitting_subdivision(
+                self.mesh, self.maps.height.shape, self.micro_subdivision, MAX_MICRO_FACES
+            )
             m = displaced_micro_mesh(
                 self.mesh,
                 self.maps.height,
                 self.maps.scale,
                 self.maps.mid_level,
-                subdivision=self.micro_subdivision,
+                subdivision=subdivision,
                 wrap=self.maps.wrap,
                 device=self.device,
             )
@@ -435,6 +447,7 @@ class Renderer:
                 ),
                 # shadow rays start this far off the surface: float32 self-intersection guard
                 "offset": float(1e-5 * max(m.diagonal(), 1e-12)),
+                "subdivision": subdivision,
             }
         return self._micro
 

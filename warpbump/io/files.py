@@ -45,6 +45,19 @@ def check_output_dir(path: str | os.PathLike) -> Path:
     return path
 
 
+def make_directory(path: str | os.PathLike) -> Path:
+    """Create directory `path` (and its parents) if needed; InputError when it cannot be made
+    (a file in the way, a read-only or full file system)."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"cannot create directory {path}: a file of that name is in the way")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot create directory {path}: {exc.strerror or exc}") from exc
+    return path
+
+
 @contextlib.contextmanager
 def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path next to `path`; on success it replaces `path` in one rename, on any
@@ -74,6 +87,49 @@ def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
 
 
 @contextlib.contextmanager
+def atomic_outputs(paths: list[str | os.PathLike]) -> Iterator[list[Path]]:
+    """`atomic_output` for a set of files that belong together (an image and its AOVs): yields
+    one temporary path next to each; only once every one is written do they replace their
+    targets, so a failure leaves every existing file as it was and no new one behind."""
+    targets = [check_output_dir(p) for p in paths]
+    with contextlib.ExitStack() as stack:
+        temps = [stack.enter_context(_temporary_next_to(t)) for t in targets]
+        yield temps
+        umask = os.umask(0)
+        os.umask(umask)
+        for tmp in temps:
+            with contextlib.suppress(OSError):
+                os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files
+        _replace_all(temps, targets)
+
+
+@contextlib.contextmanager
+def _temporary_next_to(path: Path) -> Iterator[Path]:
+    """A fresh temporary file next to `path` (same suffix), deleted on exit if still there."""
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
+    except OSError as exc:
+        raise InputError(f"cannot write {path}: {exc.strerror or exc}") from exc
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+    finally:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+
+
+def _replace_all(sources: list[Path], targets: list[Path]) -> None:
+    """Move each source onto its target, after checking that no target is a directory (the one
+    case a rename cannot overwrite), so the set lands whole or not at all."""
+    for target in targets:
+        if target.is_dir():
+            raise InputError(f"cannot write {target}: it is a directory")
+    for source, target in zip(sources, targets, strict=True):
+        os.replace(source, target)
+
+
+@contextlib.contextmanager
 def staged_directory(out_dir: str | os.PathLike) -> Iterator[Path]:
     """Yield a hidden staging directory inside `out_dir` for a set of output files. On success
     every file is moved into `out_dir` (one rename each); on failure the staging directory is
@@ -93,8 +149,8 @@ def staged_directory(out_dir: str | os.PathLike) -> Iterator[Path]:
     staging = Path(tempfile.mkdtemp(prefix=".staging.", dir=out_dir))
     try:
         yield staging
-        for item in sorted(staging.iterdir()):
-            os.replace(item, out_dir / item.name)
+        items = sorted(staging.iterdir())
+        _replace_all(items, [out_dir / item.name for item in items])
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         if created:

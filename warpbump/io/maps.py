@@ -32,7 +32,8 @@ def save_maps(
     ``coverage.png`` (255 inside a face, 128 chart-border texel, 0 empty), ``miss.png`` (255 where
     every ray missed), ``fallback.png`` (closest-point fallback used; only when enabled),
     ``horizon_0_3.exr`` / ``horizon_4_7.exr`` (horizon angles in radians, 4 directions per RGBA
-    file), and ``bake.json``.
+    file), ``low_unwrapped.obj`` (the low mesh with the atlas the bake made, when it made one:
+    shade that mesh with these maps) and ``bake.json``.
 
     Returns:
         The paths written, in `out_dir`.
@@ -78,6 +79,11 @@ def save_maps(
                 if block.shape[-1] == 2:  # EXR images here are grey, RGB or RGBA: pad with a zero channel
                     block = np.concatenate([block, np.zeros_like(block[..., :1])], axis=-1)
                 put(name, block.astype(np.float32))
+        if getattr(maps, "unwrapped_low", None) is not None:
+            from .meshes import save_mesh
+
+            save_mesh(maps.unwrapped_low, tmp / "low_unwrapped.obj")
+            names.append("low_unwrapped.obj")
         info["files"] = [*names, "bake.json"]
         info["green"] = green.value
         (tmp / "bake.json").write_text(json.dumps(info, indent=2, default=_json_default) + "\n")
@@ -114,10 +120,12 @@ def _load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None 
     Uses ``height.exr`` (mesh units; normalised with its own range) or ``height_normalized.png``
     with the range in ``bake.json``; ``normal_tangent.png`` (green convention from ``bake.json``),
     ``normal_object.png`` and ``horizon_*.exr`` when present; `albedo` an optional colour image
-    (PNG colours are taken as sRGB and linearised, EXR as linear).
+    (PNG colours are taken as sRGB and linearised, EXR as linear). Where ``bake.json`` lists its
+    bake's files, other map files in the directory (left by an earlier bake) are ignored.
 
     Raises:
-        InputError: the directory or its height map is missing or unreadable.
+        InputError: the directory or its height map is missing or unreadable, or a map's size
+            is not the height map's.
     """
     from ..encoding import decode_normals
     from ..shade import SurfaceMaps
@@ -125,6 +133,8 @@ def _load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None 
     from .images import read_image
 
     d = Path(maps_dir)
+    if d.exists() and not d.is_dir():
+        raise InputError(f"maps path is a file, not a directory (a bake's --out): {d}")
     if not d.is_dir():
         raise InputError(f"maps directory not found: {d}")
     info = {}
@@ -136,11 +146,18 @@ def _load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None 
         if not isinstance(info, dict):
             raise InputError(f"{d / 'bake.json'} is not a JSON object")
     green = info.get("green", "gl")
-    if (d / "height.exr").exists():
+    # a bake.json lists the files of its bake: others beside it are left from an earlier bake
+    listed = info.get("files")
+    listed = {str(n) for n in listed} if isinstance(listed, list) else None
+
+    def ours(name: str) -> bool:
+        return (d / name).is_file() and (listed is None or name in listed)
+
+    if ours("height.exr"):
         h = read_image(d / "height.exr")
         h = h[..., 0] if h.ndim == 3 else h
         lo, hi = float(h.min()), float(h.max())
-    elif (d / "height_normalized.png").exists() and "height_normalized" in info:
+    elif ours("height_normalized.png") and "height_normalized" in info:
         h01 = read_image(d / "height_normalized.png")
         meta = info["height_normalized"]
         lo, hi = float(meta["min"]), float(meta["max"])
@@ -151,14 +168,23 @@ def _load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None 
     h01 = (h - lo) / scale if scale > 0 else np.zeros_like(h)
     mid = -lo / scale if scale > 0 else 0.0
 
+    def same_size(name: str, image: np.ndarray) -> np.ndarray:
+        if image.shape[:2] != h.shape:
+            raise InputError(
+                f"{d / name} is {image.shape[1]}×{image.shape[0]} but the height map is "
+                f"{h.shape[1]}×{h.shape[0]}: the maps of one directory come from one bake"
+            )
+        return image
+
     def normals(name: str, green_convention: str):
-        path = d / name
-        return decode_normals(read_image(path)[..., :3], green=green_convention) if path.exists() else None
+        if not ours(name):
+            return None
+        return decode_normals(same_size(name, read_image(d / name))[..., :3], green=green_convention)
 
     horizon = None
     # horizon_<first>_<last>.exr blocks as save_maps writes them; other files are not ours
     named = [(p, re.fullmatch(r"horizon_(\d+)_(\d+)", p.stem)) for p in d.glob("horizon_*.exr")]
-    blocks = sorted(((int(m[1]), int(m[2]), p) for p, m in named if m), key=lambda b: b[0])
+    blocks = sorted(((int(m[1]), int(m[2]), p) for p, m in named if m and ours(p.name)), key=lambda b: b[0])
     if blocks:
         parts, expected = [], 0
         for first, last, p in blocks:
@@ -167,14 +193,12 @@ def _load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None 
                     f"{d}: horizon blocks do not follow on from each other at {p.name} "
                     f"(expected one starting at direction {expected})"
                 )
-            img = read_image(p)
+            img = same_size(p.name, read_image(p))
             img = img[..., None] if img.ndim == 2 else img
             if img.shape[-1] < last - first + 1:
                 raise InputError(f"{p} holds {img.shape[-1]} directions, its name says {last - first + 1}")
             parts.append(img[..., : last - first + 1])
             expected = last + 1
-        if any(part.shape[:2] != parts[0].shape[:2] for part in parts):
-            raise InputError(f"{d}: horizon maps of different sizes")
         horizon = np.concatenate(parts, axis=-1).astype(np.float32)
     color = None
     if albedo is not None:

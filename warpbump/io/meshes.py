@@ -78,6 +78,9 @@ def save_mesh(mesh: Mesh, path: str | os.PathLike) -> Path:
 
 
 # ---------------------------------------------------------------------------------------- OBJ
+_OBJ_ARITY = {"v": 3, "vt": 1, "vn": 3}  # the fewest numbers each record needs
+
+
 def _load_obj(path: Path, name: str, triangulation: str) -> Mesh:
     positions, uvs, normals = [], [], []
     polygons: list[list[tuple[int, int, int]]] = []
@@ -88,6 +91,8 @@ def _load_obj(path: Path, name: str, triangulation: str) -> Mesh:
                 continue
             tag = parts[0]
             try:
+                if tag in _OBJ_ARITY and len(parts) <= _OBJ_ARITY[tag]:
+                    raise ValueError(f"'{tag}' needs {_OBJ_ARITY[tag]} numbers, got {len(parts) - 1}")
                 if tag == "v":
                     positions.append((float(parts[1]), float(parts[2]), float(parts[3])))
                 elif tag == "vt":

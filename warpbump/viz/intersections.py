@@ -137,11 +137,10 @@ def show_diagnostics(
         plotter.reset_camera()
     written = None
     if screenshot is not None:
-        from ..io.files import atomic_output
+        from ..io.images import write_image
 
-        with atomic_output(Path(screenshot)) as tmp:
-            plotter.screenshot(str(tmp))
-        written = Path(screenshot)
+        # through warpbump's own PNG writer: atomic, any case of the suffix, clear errors
+        written = write_image(Path(screenshot), np.asarray(plotter.screenshot(None, return_img=True)))
     if show:
         plotter.show()
     plotter.close()
