@@ -284,3 +284,25 @@ def test_out_of_memory_is_a_one_line_error(capsys, monkeypatch, meshes):
     monkeypatch.setitem(cli.COMMANDS, "info", too_big)
     code, _, err = run(capsys, "info", meshes["box"])
     assert_one_line_error(code, err, "out of memory")
+
+
+def test_unwritable_bake_output_fails_before_baking(capsys, monkeypatch, tmp_path, meshes):
+    """An output place that cannot be written is refused before the (long) bake starts."""
+    import os
+
+    import warpbump.bake
+
+    def no_bake(*_args, **_kwargs):
+        raise AssertionError("the bake ran before the output was checked")
+
+    monkeypatch.setattr(warpbump.bake, "bake", no_bake)
+    bake = ["bake", "--high", meshes["high"], "--low", meshes["low"], "--quiet", "--out"]
+    code, _, err = run(capsys, *bake, meshes["box"] / "maps")
+    assert_one_line_error(code, err, "is not a directory")
+    real_access = os.access
+    monkeypatch.setattr(
+        os, "access", lambda p, mode: False if str(p) == str(tmp_path) else real_access(p, mode)
+    )
+    code, _, err = run(capsys, *bake, tmp_path / "new" / "maps")
+    assert_one_line_error(code, err, "read-only")
+    assert not (tmp_path / "new").exists()

@@ -556,6 +556,7 @@ def _size_arg(text: str) -> tuple[int, int]:
 
 def cmd_bake(args: argparse.Namespace) -> int:
     from .bake import DEFAULT_MAPS, BakeConfig, bake
+    from .io.files import check_output_directory
     from .io.maps import save_maps
     from .io.meshes import load_mesh
 
@@ -582,9 +583,7 @@ def cmd_bake(args: argparse.Namespace) -> int:
         device=args.device,
         horizon_distance=32 if args.horizon_distance is None else args.horizon_distance,
     )
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"output {out} exists and is not a directory")
+    out = check_output_directory(args.out)  # before the bake, not after it
     high = load_mesh(args.high)
     low = load_mesh(args.low)
     cage = load_mesh(args.cage) if args.cage else None

@@ -43,11 +43,12 @@ class RunOptions:
 
 def run_scene(scene: Scene, options: RunOptions | None = None, progress: Progress | None = None) -> dict:
     """Run `scene`; returns the report (also written as report.json). See the module docstring."""
+    from .io.files import check_output_directory
+
     options = options or RunOptions()
     say = progress or (lambda _msg: None)
     out = Path(options.out_dir) if options.out_dir else scene.output.directory
-    if out.exists() and not out.is_dir():
-        raise InputError(f"output {out} exists and is not a directory")
+    check_output_directory(out)  # a read-only place fails now, not after the bake
     created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)

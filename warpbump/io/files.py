@@ -45,6 +45,22 @@ def check_output_dir(path: str | os.PathLike) -> Path:
     return path
 
 
+def check_output_directory(path: str | os.PathLike) -> Path:
+    """Check, before any work, that output directory `path` can be written: it is a writable
+    directory, or the nearest existing folder above it is one (so it can be made)."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"output {path} exists and is not a directory")
+    existing = path
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise InputError(f"cannot create output directory {path}: {existing} is not a directory")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise InputError(f"output directory {path} cannot be written ({existing} is read-only)")
+    return path
+
+
 def make_directory(path: str | os.PathLike) -> Path:
     """Create directory `path` (and its parents) if needed; InputError when it cannot be made
     (a file in the way, a read-only or full file system)."""
