@@ -5,8 +5,10 @@ positions merged, `weld_positions`), so every corner of a position moves identic
 
 * **direction**: the angle-weighted smooth normal of the welded position (`Mesh.vertex_normals`),
   ignoring the file's corner normals, so hard edges do not open (RenderMan's
-  ``smoothdisplacement``); this is also the normal along which warpbump bakes heights
-  (CONVENTIONS.md, "height");
+  ``smoothdisplacement``); at the base's own vertices this is also the normal along which warpbump
+  bakes heights (CONVENTIONS.md, "height"). Alternatively, explicit per-corner ``directions``
+  (summed per welded position): `microsurface.displaced_micro_mesh` passes the base's smooth
+  normals interpolated over a tessellation, which follow the bake between the base's vertices;
 * **one value per position**: the map is sampled once per distinct (position, UV) pair — the UV
   copies of a seam vertex — and the copies' samples are *averaged* with equal weight (not per
   corner, so a copy touched by many triangles does not outweigh the other side of the seam);
@@ -90,6 +92,7 @@ def displace(
     mode: str = "normal",
     wrap: bool = True,
     keep_hard_edges: bool = True,
+    directions: np.ndarray | None = None,
     device=None,
 ) -> DisplacedMesh:
     """Move every welded vertex of `mesh` by the map `height` (rules in the module docstring).
@@ -104,6 +107,12 @@ def displace(
         wrap: wrap the map at its borders (tiling), else clamp to the edge texels.
         keep_hard_edges: recompute normals per smoothing group of the base (see module docstring);
             False: smooth everywhere.
+        directions: optional (F, 3, 3) per-corner displacement directions replacing the
+            angle-weighted vertex normals, summed per welded position and normalised (so every
+            corner of a position still moves identically). `microsurface.displaced_micro_mesh`
+            passes the base's smooth normals interpolated by `tessellate` — the direction the
+            bake measured heights along, which, unlike the tessellation's own vertex normals, does
+            not jump at the base's edges.
         device: optional Warp device name, validated only; sampling runs in NumPy float64
             (`microsurface.bilinear`, the twin of `kernels.sampling.sample_bilinear`).
 
@@ -132,7 +141,10 @@ def displace(
     else:
         base = mesh.replace(positions=positions, faces=inverse[mesh.faces])
     n_vertices = base.n_vertices
-    normals = _vertex_normals(base)  # (V, 3) angle-weighted, ignoring hard edges
+    if directions is None:
+        normals = _vertex_normals(base)  # (V, 3) angle-weighted, ignoring hard edges
+    else:
+        normals = _directions_per_position(directions, base.faces, n_vertices)
 
     # one sample per distinct (position, uv) copy; copies averaged with equal weight per position
     corner_vertex = base.faces.reshape(-1)
@@ -189,6 +201,18 @@ def displace(
 
 
 # ------------------------------------------------------------------------------------ internals
+def _directions_per_position(directions, faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """(V, 3) unit sums of per-corner (F, 3, 3) directions per welded vertex (zero if unused)."""
+    d = np.asarray(directions, dtype=np.float64)
+    if d.shape != (*faces.shape, 3) or not np.isfinite(d).all():
+        raise InputError(f"directions must be finite with shape {(*faces.shape, 3)}, got {d.shape}")
+    d = d.reshape(-1, 3)
+    v = faces.reshape(-1)
+    sums = np.stack([np.bincount(v, weights=d[:, c], minlength=n_vertices) for c in range(3)], axis=1)
+    length = np.linalg.norm(sums, axis=1, keepdims=True)
+    return np.divide(sums, length, out=np.zeros_like(sums), where=length > 0)
+
+
 def _finite(value, what: str) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(value):
         raise InputError(f"{what} must be a finite number, got {value!r}")

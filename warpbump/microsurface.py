@@ -2,9 +2,10 @@
 
 This is the geometry every shading trick approximates: the shader's `ground_truth` mode ray
 traces it with Warp's BVH. The base mesh is tessellated until every edge spans at most
-1/`subdivision` texel of the height map and displaced once per welded position along its
-smoothed normal by ``scale · (h(uv) − mid_level)`` (h bilinear, the shader's own
-reconstruction) — crack-free across UV seams and chart borders. `bilinear` is the NumPy twin of
+1/`subdivision` texel of the height map and displaced once per welded position along the base's
+smoothed normal (interpolated over each base face, as the bake measures heights) by
+``scale · (h(uv) − mid_level)`` (h bilinear, the shader's own reconstruction) — crack-free
+across UV seams and chart borders. `bilinear` is the NumPy twin of
 the device sampler, shared by the displacement code and the tests.
 """
 
@@ -114,7 +115,8 @@ def displaced_micro_mesh(
 
     `base` is tessellated (`warpbump.tessellate`, conformal, seams and charts kept together) until
     every edge spans at most 1/`subdivision` texel of the height map, then displaced
-    (`warpbump.displace`: once per welded position, along its smoothed normal, by
+    (`warpbump.displace`: once per welded position, along the base's smooth vertex normals
+    interpolated over each base face — the bake's ray direction — by
     scale·(h − mid_level) with h bilinear). Because both steps are crack-free, so is the result —
     across UV seams and chart borders too.
 
@@ -137,7 +139,14 @@ def displaced_micro_mesh(
         raise InputError("subdivision must be ≥ 1")
     base.require_uvs()
     rows, cols = h.shape
-    dense = tessellate(base, texel_density=(cols * subdivision, rows * subdivision), max_levels=24)
+    # Displace along the base's smooth normals interpolated over each base face — the direction
+    # the bake measures heights along (CONVENTIONS.md, "height") and the shader's smoothed normal.
+    # The tessellation's own vertex normals would be piecewise flat: constant inside a base face and
+    # averaged only on its edges, so the rows of micro-vertices either side of a base edge would move
+    # along directions a crease angle apart, squashing or folding the micro-triangles there (bright
+    # and dark pixels along the base's edges in the ground truth).
+    smooth = base.replace(corner_normals=base.smooth_corner_normals())
+    dense = tessellate(smooth, texel_density=(cols * subdivision, rows * subdivision), max_levels=24)
     result = displace(
         dense,
         h.astype(np.float32),
@@ -145,6 +154,7 @@ def displaced_micro_mesh(
         mid_level=mid_level,
         wrap=wrap,
         keep_hard_edges=False,
+        directions=dense.corner_normals,
         device=device,
     )
     micro = result.mesh
