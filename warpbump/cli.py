@@ -298,7 +298,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ck.add_argument("--report", default=None, help="write a JSON report (face ids and pairs)")
     ck.add_argument("--screenshot", default=None, help="write a PNG of the diagnostics (offscreen)")
-    ck.add_argument("--save-mesh", default=None, help="write the displaced mesh (.obj .ply .glb)")
+    ck.add_argument(
+        "--save-mesh",
+        default=None,
+        help="write the checked mesh, displaced when --height is given (.obj .ply .stl .glb .gltf)",
+    )
     ck.add_argument("--show", action="store_true", help="open an interactive pyvista window")
     ck.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
 
