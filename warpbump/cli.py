@@ -332,7 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="run the built-in showcase scene (no input files needed) and say where the pictures are",
         description="Bake a bumpy sphere onto a plain one, render it in every shading mode (and the "
         "ray-traced ground truth) from the front and along a turntable, and report each mode's error. "
-        "One and a half to two minutes on two CPU cores; seconds on a GPU.",
+        "One to two minutes on two CPU cores; seconds on a GPU.",
     )
     demo.add_argument("--out", default="warpbump-demo", help="output directory (default ./warpbump-demo)")
     demo.add_argument("--size", default="320x240", help="image size (default 320x240)")
