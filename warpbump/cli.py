@@ -783,6 +783,8 @@ def cmd_shade(args: argparse.Namespace) -> int:
     config = ShadeConfig(
         mode=ShadingMode(args.mode), shadows=args.shadows, toksvig=args.toksvig, device=args.device
     )
+    if config.mode == ShadingMode.GROUND_TRUTH:  # tens of seconds on a CPU for a large map
+        print("building the ground truth's displaced micro-mesh ...", file=sys.stderr, flush=True)
     image = shade(mesh, maps, camera, lights, config)
     files = [linear_to_srgb(image.color) if out.suffix.lower() == ".png" else image.color]
     if args.aovs:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from .mesh import Mesh
-from .tessellate import DEFAULT_MAX_FACES
+from .tessellate import DEFAULT_MAX_FACES, tessellate
 from .types import InputError
 
 # `fitting_subdivision` estimates the micro-mesh from a tessellation this many times coarser
@@ -55,8 +55,6 @@ def estimated_micro_faces(
     squared: exact for power-of-two densities, within a few percent else); one the trial leaves
     whole gets 4^⌈log₂ L⌉ ≤ c², L its longest UV edge in texels at full density (an upper bound,
     up to about twice the truth for faces near a texel's size; exact for finer ones)."""
-    from .tessellate import tessellate
-
     rows, cols = shape
     density = np.array([cols * subdivision, rows * subdivision])
     c = _TRIAL_COARSENING if density.min() >= 64 * _TRIAL_COARSENING else 1
@@ -129,8 +127,7 @@ def displaced_micro_mesh(
     Returns:
         A `Mesh` with the tessellation's corner UVs and its own smooth corner normals.
     """
-    from .displace import displace
-    from .tessellate import tessellate
+    from .displace import displace  # displace imports this module's `bilinear`
 
     h = np.asarray(height, dtype=np.float64)
     if h.ndim != 2:

@@ -43,17 +43,14 @@ class RunOptions:
 
 def run_scene(scene: Scene, options: RunOptions | None = None, progress: Progress | None = None) -> dict:
     """Run `scene`; returns the report (also written as report.json). See the module docstring."""
-    from .io.files import check_output_directory
+    from .io.files import check_output_directory, make_directory
 
     options = options or RunOptions()
     say = progress or (lambda _msg: None)
     out = Path(options.out_dir) if options.out_dir else scene.output.directory
     check_output_directory(out)  # a read-only place fails now, not after the bake
     created = not out.exists()
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"cannot create output directory {out}: {exc.strerror or exc}") from exc
+    make_directory(out)
     try:
         return _run(scene, options, say, out)
     except BaseException:
@@ -260,6 +257,10 @@ def _render_all(scene, renderer, lights, modes, out, artefacts, options, renders
     material = scene.material
     done = []
     said: set[str] = set()  # notes are the same for every view: each is said once
+    if "ground_truth" in modes:  # the one long step before the first frame: say what it is
+        say("building the ground truth's displaced micro-mesh")
+        micro = renderer.micro_mesh()
+        say(f"micro-mesh: {micro['mesh'].n_faces:,} triangles, {micro['subdivision']} vertex/texel")
     for cam_spec in scene.cameras:
         views = cam_spec.camera_kwargs(output)
         for frame, cam_kwargs in enumerate(views):

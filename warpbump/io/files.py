@@ -81,25 +81,8 @@ def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
 
     The temporary name keeps the real suffix because some writers pick the format from it.
     """
-    path = check_output_dir(path)
-    try:
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
-    except OSError as exc:
-        raise InputError(f"cannot write {path}: {exc.strerror or exc}") from exc
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
+    with atomic_outputs([path]) as (tmp,):
         yield tmp
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise
-    # mkstemp creates 0600 files; give the result the usual permissions (umask applies).
-    umask = os.umask(0)
-    os.umask(umask)
-    with contextlib.suppress(OSError):
-        os.chmod(path, 0o666 & ~umask)
 
 
 @contextlib.contextmanager
@@ -111,11 +94,12 @@ def atomic_outputs(paths: list[str | os.PathLike]) -> Iterator[list[Path]]:
     with contextlib.ExitStack() as stack:
         temps = [stack.enter_context(_temporary_next_to(t)) for t in targets]
         yield temps
+        # mkstemp creates 0600 files; give the results the usual permissions (umask applies)
         umask = os.umask(0)
         os.umask(umask)
         for tmp in temps:
             with contextlib.suppress(OSError):
-                os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files
+                os.chmod(tmp, 0o666 & ~umask)
         _replace_all(temps, targets)
 
 
@@ -156,10 +140,7 @@ def staged_directory(out_dir: str | os.PathLike) -> Iterator[Path]:
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"output {out_dir} exists and is not a directory")
     created = not out_dir.exists()
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"cannot create output directory {out_dir}: {exc.strerror or exc}") from exc
+    make_directory(out_dir)
     if not os.access(out_dir, os.W_OK | os.X_OK):
         raise InputError(f"output directory {out_dir} is not writable")
     staging = Path(tempfile.mkdtemp(prefix=".staging.", dir=out_dir))
