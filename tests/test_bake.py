@@ -218,11 +218,20 @@ def test_misses_are_marked_and_fallback_fills_them(device):
     low = procedural.plane(1.0, 1)
     maps = bake(high, low, BakeConfig(size=32, device=device))
     assert 0 < maps.info["miss_percent"] < 100
+    assert len(maps.info["warnings"]) == 1 and "of covered texels missed" in maps.info["warnings"][0]
     uv = atlas.sample_grid_uvs(32, 32)[..., 0, :]
     outside = (np.abs(uv[..., 0] - 0.5) > 0.26) | (np.abs(uv[..., 1] - 0.5) > 0.26)
     assert maps.miss[outside].all() and not maps.miss[~outside & interior(~outside)].any()
     fb = bake(high, low, BakeConfig(size=32, closest_if_miss=True, device=device))
-    assert fb.miss.sum() == 0 and np.array_equal(fb.fallback, maps.miss)
+    assert fb.miss.sum() == 0 and np.array_equal(fb.fallback, maps.miss) and fb.info["warnings"] == []
+
+
+def test_uvs_outside_the_atlas_are_reported(device):
+    high, _ = height_field_grid(8, amp=0.0)
+    low = procedural.plane(1.0, 1)
+    low = low.replace(corner_uvs=low.corner_uvs + 2.0)  # the whole chart beyond [0, 1]²
+    maps = bake(high, low, BakeConfig(size=16, device=device))
+    assert maps.info["coverage_percent"] == 0.0 and "cover no texel" in maps.info["warnings"][0]
 
 
 def test_outermost_policy_and_backface_rejection(device):

@@ -80,7 +80,7 @@ def test_normals_from_height_file_and_demo(capsys, tmp_path):
 
 def test_bake_writes_every_map(capsys, tmp_path, meshes):
     out_dir = tmp_path / "maps"
-    code, out, _ = run(
+    code, out, err = run(
         capsys,
         "bake",
         "--high",
@@ -99,7 +99,7 @@ def test_bake_writes_every_map(capsys, tmp_path, meshes):
         0.05,
         "--quiet",
     )
-    assert code == 0 and "miss 0.000%" in out and "Mrays/s" in out
+    assert code == 0 and "miss 0.000%" in out and "Mrays/s" in out and "warning" not in err
     names = sorted(p.name for p in out_dir.iterdir())
     assert names == [
         "bake.json",
@@ -189,6 +189,31 @@ def test_bad_input_one_line_exit_2_nothing_written(capsys, tmp_path, meshes, arg
     code, _, err = run(capsys, *[a.format(**subst) for a in argv])
     assert_one_line_error(code, err, *needles)
     assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written, no temp files
+
+
+def test_bake_warns_when_the_meshes_do_not_meet(capsys, tmp_path, meshes):
+    """A high mesh placed away from the low one: the bake finishes (its maps are honest, every
+    texel marked missed) but the user is told why they are empty, on stderr."""
+    far = save_mesh(
+        procedural.plane(1.0, 4).replace(positions=procedural.plane(1.0, 4).positions + [0, 0, 5]),
+        tmp_path / "far.obj",
+    )
+    code, out, err = run(
+        capsys,
+        "bake",
+        "--high",
+        far,
+        "--low",
+        meshes["low"],
+        "--out",
+        tmp_path / "m",
+        "--size",
+        16,
+        "--quiet",
+    )
+    assert code == 0 and "miss 100.000%" in out
+    assert "warning: every ray missed the high mesh" in err and "Traceback" not in err
+    assert json.loads((tmp_path / "m" / "bake.json").read_text())["warnings"]
 
 
 def test_console_script_has_no_traceback(tmp_path):

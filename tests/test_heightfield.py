@@ -181,6 +181,18 @@ def test_matches_float64_oracle(device, rng, border, kind, units, texel_size, st
     np.testing.assert_allclose(n, expected, rtol=0, atol=1e-5)
 
 
+@pytest.mark.parametrize("strength", [1e17, 1e19, 1e30, 3e38, -3e38])
+def test_extreme_strengths_stay_unit_and_match_the_oracle(device, rng, strength):
+    """Past |strength·∇h| ≈ 1.8e19 the float32 vector's squared length overflows: the kernel
+    must still return unit normals (nearly horizontal), not zero or NaN ones."""
+    h = rng.random((19, 23))
+    h[5:9, 5:9] = 0.25  # a flat patch: its normals stay (0, 0, 1) at any strength
+    n = normals_from_height(h, strength=strength, device=device)
+    np.testing.assert_allclose(np.linalg.norm(n, axis=-1), 1.0, atol=1e-6)
+    np.testing.assert_allclose(n, oracle(h, 1.0, 1.0, strength, "wrap"), rtol=0, atol=1e-5)
+    np.testing.assert_array_equal(n[6:8, 6:8], [[[0, 0, 1]] * 2] * 2)
+
+
 @pytest.mark.parametrize("border", [BorderMode.WRAP, BorderMode.CLAMP, "CLAMP"])
 def test_smallest_field_and_border_enum(device, border):
     h = np.array([[0.0, 1.0], [2.0, 4.0]])

@@ -364,6 +364,7 @@ def bake(
     t_texels = t_trace - t_texels
 
     result, rays = _finish(out, config, maps, front, rear, width, height, dev)
+    result.info["warnings"] = bake_warnings(result.info)
     if atlas_info.source == "xatlas":
         result.unwrapped_low = low
     t_end = time.perf_counter()
@@ -660,6 +661,28 @@ def _high_normals(high: Mesh, source: str) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------ outputs
+MISS_WARNING_PERCENT = 1.0  # a bake missing more of its covered texels than this is suspect
+
+
+def bake_warnings(info: dict) -> list[str]:
+    """What a finished bake's statistics (`MapSet.info`) say is probably wrong, as sentences
+    for the user: no texel covered, every ray missed, or many covered texels missed."""
+    if info["coverage_percent"] == 0.0:
+        return ["the low mesh's UVs cover no texel: are they outside [0, 1]² or degenerate?"]
+    miss = info["miss_percent"]
+    if miss == 100.0:
+        return [
+            "every ray missed the high mesh: do the two meshes overlap (same units and "
+            "placement)? Otherwise widen the search distances (front/rear)"
+        ]
+    if miss > MISS_WARNING_PERCENT:
+        return [
+            f"{miss:.1f}% of covered texels missed the high mesh (marked in the miss map): widen "
+            "the search distances (front/rear), give a cage, or fill them with closest_if_miss"
+        ]
+    return []
+
+
 def _finish(out, config, maps, front, rear, width, height, dev) -> tuple[MapSet, int]:
     """Statistics, masks and padding on the device, then one copy of each requested map to
     the host. Returns the MapSet and the number of rays cast."""

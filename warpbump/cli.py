@@ -604,6 +604,8 @@ def cmd_bake(args: argparse.Namespace) -> int:
     )
     if maps.unwrapped_low is not None:
         print(f"{out / 'low_unwrapped.obj'}: the low mesh with the xatlas UV atlas these maps use")
+    for warning in i["warnings"]:
+        print(f"warpbump bake: warning: {warning}", file=sys.stderr)
     return 0
 
 

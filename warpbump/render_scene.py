@@ -185,6 +185,8 @@ def _scene_maps(scene, meshes, out, options, device, say, ground_truth: bool):
         say(f"baking {scene.bake.high} → {scene.bake.low} at {config.size}² × {config.samples**2} spp")
         result = bake(meshes[scene.bake.high], meshes[scene.bake.low], config, cage=cage)
         result.info["scene_key"] = key
+        for warning in result.info["warnings"]:
+            say(f"warning: {warning}")
         save_maps(
             result, maps_dir, green=config.green, bit_depth=scene.bake.bit_depth, dither=scene.bake.dither
         )

@@ -69,7 +69,14 @@ def height_gradient_normal(
     """Unit tangent-space normal (OpenGL frame) of the height field at texel (col, row):
     normalize(−strength·∂h/∂u, −strength·∂h/∂v, 1), the gradients from `height_slope`."""
     g = height_slope(height, col, row, dx, dy, wrap)
-    return wp.normalize(wp.vec3(-strength * g[0], -strength * g[1], 1.0))
+    g_max = wp.max(wp.abs(g[0]), wp.abs(g[1]))
+    steepness = g_max * wp.abs(strength)
+    if steepness <= 1.0e18:
+        return wp.normalize(wp.vec3(-strength * g[0], -strength * g[1], 1.0))
+    # Past this, the vector's squared length overflows float32 and normalize() returns zero:
+    # divide through by the steepness first (which may itself be inf: then z is 0, exactly).
+    s = wp.sign(strength)
+    return wp.normalize(wp.vec3(-s * g[0] / g_max, -s * g[1] / g_max, 1.0 / steepness))
 
 
 @wp.kernel
