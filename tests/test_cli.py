@@ -248,6 +248,17 @@ def test_failed_shade_keeps_the_existing_image(capsys, tmp_path, meshes):
     assert read_image(tmp_path / "a_normal.exr").shape == (12, 16, 3)
 
 
+def test_shade_warns_when_the_maps_were_baked_for_another_mesh(capsys, tmp_path, meshes):
+    maps_dir = tmp_path / "maps"
+    bake = ["bake", "--high", meshes["high"], "--low", meshes["low"], "--out", maps_dir, "--quiet"]
+    assert run(capsys, *bake, "--size", 16)[0] == 0
+    shade = ["--maps", maps_dir, "--out", tmp_path / "s.png", "--size", "16x12", "--mode", "normal"]
+    code, _, err = run(capsys, "shade", meshes["low"], *shade)
+    assert code == 0 and "warning" not in err
+    code, _, err = run(capsys, "shade", meshes["box"], *shade)  # 12 triangles, baked for 8
+    assert code == 0 and "warning" in err and "8 triangles" in err and "has 12" in err
+
+
 def test_rebake_with_fewer_maps_leaves_no_stale_map_in_use(capsys, tmp_path, meshes):
     """Maps left in a directory by an earlier bake are not read with a later one's (bake.json
     lists its files), and maps of different sizes in one directory are an error."""

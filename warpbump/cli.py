@@ -736,7 +736,7 @@ def cmd_shade(args: argparse.Namespace) -> int:
     from .encoding import linear_to_srgb
     from .io import images
     from .io.files import atomic_outputs, check_output_dir
-    from .io.maps import load_maps
+    from .io.maps import baked_for, load_maps
     from .io.meshes import load_mesh
     from .shade import Camera, Light, ShadeConfig, ShadingMode, shade
 
@@ -756,6 +756,9 @@ def cmd_shade(args: argparse.Namespace) -> int:
         raise InputError(f"--size must look like 640x480, got {args.size!r}") from None
     mesh = load_mesh(args.mesh)
     maps = load_maps(args.maps, albedo=args.albedo)
+    mismatch = baked_for(args.maps, mesh)
+    if mismatch:
+        print(f"warpbump shade: warning: {mismatch}", file=sys.stderr)
     lo, hi = mesh.bounds()
     centre = (lo + hi) / 2
     extent = float(np.linalg.norm(hi - lo))

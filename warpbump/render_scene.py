@@ -152,7 +152,7 @@ def _texel_size(mesh: Mesh, size: int) -> float:
 
 # -------------------------------------------------------------------------------- maps
 def _scene_maps(scene, meshes, out, options, device, say, ground_truth: bool):
-    from .io.maps import load_maps
+    from .io.maps import baked_for, load_maps
     from .shade import SurfaceMaps
 
     if scene.bake is not None:
@@ -198,6 +198,9 @@ def _scene_maps(scene, meshes, out, options, device, say, ground_truth: bool):
     if scene.maps is None:
         return None, {"source": None}
     if scene.maps.directory is not None:
+        mismatch = baked_for(scene.maps.directory, meshes[scene.render.mesh])
+        if mismatch:
+            say(f"warning: {mismatch}")
         return load_maps(scene.maps.directory), {
             "source": "directory",
             "directory": str(scene.maps.directory),

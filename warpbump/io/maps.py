@@ -101,6 +101,24 @@ def _json_default(value):
     return str(value)
 
 
+def baked_for(maps_dir: str | os.PathLike, mesh) -> str | None:
+    """A warning where the bake in `maps_dir` was made for another low mesh than `mesh` (a
+    `warpbump.mesh.Mesh`): its ``bake.json`` records the low mesh's triangle count, and maps
+    read through another mesh's UVs shade as noise. None where they agree or nothing is
+    recorded (maps not from a bake)."""
+    try:
+        low = json.loads((Path(maps_dir) / "bake.json").read_text()).get("low", {})
+        triangles, name = int(low["triangles"]), str(low.get("name", "?"))
+    except (OSError, ValueError, TypeError, KeyError, AttributeError):
+        return None
+    if triangles == mesh.n_faces:
+        return None
+    return (
+        f"{maps_dir} was baked for a low mesh of {triangles:,} triangles ({name}), but "
+        f"{mesh.name or 'this mesh'} has {mesh.n_faces:,}: its UVs will not match the maps"
+    )
+
+
 def load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None = None):
     """Read a bake's output directory back as `warpbump.shade.SurfaceMaps` (see `_load_maps`);
     anything malformed in it is an `InputError` naming the directory."""
