@@ -106,3 +106,13 @@ def test_render_cli_bad_input(capsys, tmp_path):
     err = capsys.readouterr().err
     assert code == 2 and "bad.toml:3" in err and "bogus" in err and err.count("\n") == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_unreadable_mesh_file_is_reported_at_its_scene_line(tmp_path, capsys):
+    (tmp_path / "bad.obj").write_text("v 1 2\n")
+    scene = tmp_path / "s.toml"
+    scene.write_text('[meshes.low]\nfile = "bad.obj"\n\n[maps]\nheight = "bricks"\n')
+    code = main(["render", str(scene), "--out", str(tmp_path / "out"), "--size", "8x6"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "Traceback" not in err
+    assert f"{scene}:2: meshes.low.file: cannot read mesh" in err and "needs 3 numbers" in err

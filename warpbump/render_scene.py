@@ -116,7 +116,10 @@ def build_mesh(spec) -> Mesh:
     if spec.source == "file":
         from .io.meshes import load_mesh
 
-        return load_mesh(spec.file, triangulation=spec.triangulation or "mikktspace")
+        try:
+            return load_mesh(spec.file, triangulation=spec.triangulation or "mikktspace")
+        except InputError as exc:  # say where the scene names the file
+            raise InputError(f"{spec.origin}: {exc}" if spec.origin else str(exc)) from exc
     builder = getattr(procedural, spec.function, None)
     if builder is None:
         raise InputError(f"mesh {spec.name!r}: generator {spec.source!r} is not available in this version")

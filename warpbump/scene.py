@@ -37,7 +37,7 @@ import json
 import math
 import re
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, fields, is_dataclass
+from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, NoReturn
@@ -159,6 +159,8 @@ class MeshSpec:
         triangulation: quad split of a file's polygons (``load_mesh(triangulation=...)``), or
             None for a generator.
         params: the generator's keyword arguments (every default filled), empty for a file.
+        origin: ``FILE:LINE: meshes.NAME.file`` where the scene names its file ("" for a
+            generator), the prefix of an error in reading it.
     """
 
     name: str
@@ -166,6 +168,7 @@ class MeshSpec:
     file: Path | None
     triangulation: str | None
     params: Mapping[str, Any]
+    origin: str = field(default="", compare=False, metadata={"internal": True})
 
     @property
     def function(self) -> str | None:
@@ -475,7 +478,9 @@ class Scene:
 
 def _jsonable(value):
     if is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _jsonable(getattr(value, f.name)) for f in fields(value)}
+        return {
+            f.name: _jsonable(getattr(value, f.name)) for f in fields(value) if not f.metadata.get("internal")
+        }
     if isinstance(value, enum.Enum):
         return value.value
     if isinstance(value, Path):
@@ -1404,7 +1409,9 @@ GENERATORS: dict[str, tuple[str, str, tuple[_Field, ...], Callable | None]] = {
 def _build_mesh(values, variant, at):
     name = at.path[-1]
     if variant.name == "file":
-        return MeshSpec(name, "file", values["file"], values["triangulation"], MappingProxyType({}))
+        path = (*at.path, "file")
+        origin = f"{at.ctx.label}:{at.ctx.locator.line(path)}: {dotted_path(path)}"
+        return MeshSpec(name, "file", values["file"], values["triangulation"], MappingProxyType({}), origin)
     params = {f.name: values[f.name] for f in variant.fields}
     return MeshSpec(name, variant.name, None, None, MappingProxyType(params))
 
