@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+import warp as wp
 
 from warpbump import procedural
 from warpbump.cli import main
@@ -226,6 +227,31 @@ def test_console_script_has_no_traceback(tmp_path):
     )
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "not found" in proc.stderr
     assert proc.stdout == ""
+
+
+@pytest.mark.skipif(wp.is_cuda_available(), reason="checks the message of a machine without CUDA")
+def test_cuda_on_a_machine_without_it_is_one_line(tmp_path):
+    """Warp's CUDA probe prints driver errors on fd 2 of a CPU-only machine: not reached."""
+    height = tmp_path / "h.exr"
+    write_image(height, np.zeros((4, 4), np.float32))
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "warpbump.cli",
+            "normals-from-height",
+            str(height),
+            "--out",
+            str(tmp_path / "n.png"),
+            "--device",
+            "cuda",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+    assert "no CUDA device" in proc.stderr and not (tmp_path / "n.png").exists()
 
 
 def test_failed_shade_keeps_the_existing_image(capsys, tmp_path, meshes):

@@ -57,6 +57,9 @@ def resolve_device(device: str | None = None) -> wp.Device:
     init()
     if device is None:
         return wp.get_device()
+    if str(device).startswith("cuda") and not wp.is_cuda_available():
+        # asked before Warp looks: its CUDA probe prints raw driver errors on a CPU-only machine
+        raise InputError(f"unknown device {device!r}: this machine has no CUDA device (only cpu)")
     try:
         return wp.get_device(device)
     except (RuntimeError, ValueError) as exc:
