@@ -254,6 +254,27 @@ def test_cuda_on_a_machine_without_it_is_one_line(tmp_path):
     assert "no CUDA device" in proc.stderr and not (tmp_path / "n.png").exists()
 
 
+def test_sigterm_mid_write_leaves_no_staging_folder(tmp_path, meshes):
+    """A SIGTERM that lands while the maps are being written (here: sent by the writer itself
+    after its first file) exits with status 143 and takes the half-written staging folder away."""
+    script = f"""
+import os, signal, sys
+import warpbump.io.maps as maps
+from warpbump.cli import main
+
+real = maps.write_image
+def write_then_terminate(*args, **kwargs):
+    real(*args, **kwargs)
+    os.kill(os.getpid(), signal.SIGTERM)
+maps.write_image = write_then_terminate
+sys.exit(main(["bake", "--high", {str(meshes["high"])!r}, "--low", {str(meshes["low"])!r},
+               "--out", {str(tmp_path / "maps")!r}, "--size", "16", "--quiet"]))
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 143 and "terminated" in proc.stderr and "Traceback" not in proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["box.obj", "high.ply", "low.obj"]
+
+
 def test_failed_shade_keeps_the_existing_image(capsys, tmp_path, meshes):
     """An AOV path that cannot be written is refused before rendering; the image already at
     --out stays as it was and nothing new appears."""

@@ -7,9 +7,12 @@ and exit code 2; nothing is left half-written.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -909,7 +912,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return COMMANDS[args.command](args)
+        with _terminate_as_exit():
+            return COMMANDS[args.command](args)
     except WarpbumpError as exc:
         print(f"warpbump {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
@@ -922,6 +926,25 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+
+
+@contextlib.contextmanager
+def _terminate_as_exit():
+    """SIGTERM (a job scheduler, `timeout`, `kill`) unwinds like an exception, so the writers'
+    cleanup runs and no staging folder or temporary file is left; exit status 128 + 15."""
+    if threading.current_thread() is not threading.main_thread():  # only there can it be set
+        yield
+        return
+
+    def stop(signum, _frame):
+        print("warpbump: terminated", file=sys.stderr)
+        raise SystemExit(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _one_line(exc: BaseException) -> str:
