@@ -65,3 +65,20 @@ def test_ground_truth_has_no_isolated_pixels_at_base_edges():
     outliers = img.hit & all_hit & (dev > 0.05) & (dev > 2 * (neigh.max(0) - neigh.min(0)))
     assert img.hit.sum() > 500
     assert not outliers.any(), f"isolated pixels at {np.argwhere(outliers).tolist()}"
+
+
+def test_fitting_subdivision_estimates_each_mesh_and_map_once(monkeypatch):
+    """A scene checks the fit before baking and the renderer checks it again: one estimate."""
+    from warpbump import microsurface
+
+    calls = []
+    real = microsurface.estimated_micro_faces
+    monkeypatch.setattr(
+        microsurface, "estimated_micro_faces", lambda *a, **k: calls.append(a) or real(*a, **k)
+    )
+    base = procedural.uv_sphere(1.0, 6, 12)
+    first = microsurface.fitting_subdivision(base, (64, 64), 2, max_faces=10**6)
+    assert microsurface.fitting_subdivision(base, (64, 64), 2, max_faces=10**6) == first and len(calls) == 1
+    moved = base.replace(corner_uvs=base.corner_uvs * 0.5)  # another atlas: estimated anew
+    microsurface.fitting_subdivision(moved, (64, 64), 2, max_faces=10**6)
+    assert len(calls) == 2

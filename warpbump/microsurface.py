@@ -11,6 +11,8 @@ the device sampler, shared by the displacement code and the tests.
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 
 from .mesh import Mesh
@@ -20,6 +22,10 @@ from .types import InputError
 # `fitting_subdivision` estimates the micro-mesh from a tessellation this many times coarser
 # along u and v (so with about 1/16 of the triangles), where the map is large enough for it
 _TRIAL_COARSENING = 4
+
+# fitted subdivisions by (base mesh digest, shape, subdivision, max_faces): a scene checks the fit
+# before baking and the renderer again before building, each estimate 0.05–2.5 s
+_FITTED: dict[tuple, int] = {}
 
 
 def bilinear(image: np.ndarray, uv: np.ndarray, wrap: bool) -> np.ndarray:
@@ -88,15 +94,29 @@ def fitting_subdivision(
     if subdivision < 1:
         raise InputError("subdivision must be ≥ 1")
     base.require_uvs()
+    key = (_digest(base), tuple(int(n) for n in shape), int(subdivision), max_faces)
+    if key in _FITTED:
+        return _FITTED[key]
     budget = 0.95 * max_faces
     for s in range(subdivision, 0, -1):
         if estimated_micro_faces(base, shape, s, limit=budget) is not None:
+            if len(_FITTED) >= 32:
+                _FITTED.clear()
+            _FITTED[key] = s
             return s
     raise InputError(
         f"ground truth: a {shape[1]}×{shape[0]} height map on {base.name or 'this mesh'} needs more "
         f"than {max_faces / 1e6:.0f} M micro-mesh triangles even at one vertex per texel; render "
         "ground_truth with a smaller height map (bake at a smaller size)"
     )
+
+
+def _digest(mesh: Mesh) -> bytes:
+    """What the micro-mesh's size depends on: positions, faces and UVs (milliseconds to hash)."""
+    h = hashlib.blake2b(digest_size=16)
+    for a in (mesh.positions, mesh.faces, mesh.corner_uvs):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.digest()
 
 
 def displaced_micro_mesh(
