@@ -262,6 +262,20 @@ def test_atomic_write_keeps_old_file_on_failure(tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir()] == ["out.png"]
 
 
+def test_failed_staged_directory_removes_the_parents_it_made(tmp_path):
+    from warpbump.io.files import staged_directory
+
+    (tmp_path / "kept").mkdir()
+    (tmp_path / "kept" / "file").write_text("the user's")
+    with pytest.raises(OSError), staged_directory(tmp_path / "kept" / "a" / "b" / "maps") as staging:
+        (staging / "normal.png").write_bytes(b"half")
+        raise OSError(28, "No space left on device")
+    assert sorted(p.name for p in (tmp_path / "kept").iterdir()) == ["file"]
+    with staged_directory(tmp_path / "kept" / "a" / "maps") as staging:  # success keeps them
+        (staging / "normal.png").write_bytes(b"whole")
+    assert (tmp_path / "kept" / "a" / "maps" / "normal.png").read_bytes() == b"whole"
+
+
 @pytest.mark.parametrize("name", ["a.png", "a.exr"])
 def test_missing_output_directory(tmp_path, name):
     with pytest.raises(InputError, match="does not exist"):

@@ -133,13 +133,14 @@ def _replace_all(sources: list[Path], targets: list[Path]) -> None:
 def staged_directory(out_dir: str | os.PathLike) -> Iterator[Path]:
     """Yield a hidden staging directory inside `out_dir` for a set of output files. On success
     every file is moved into `out_dir` (one rename each); on failure the staging directory is
-    removed, and so is `out_dir` if this call created it, so nothing partial is left."""
+    removed, and so are `out_dir` and its parents where this call created them, so nothing
+    partial is left."""
     import shutil
 
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"output {out_dir} exists and is not a directory")
-    created = not out_dir.exists()
+    created = [d for d in (out_dir, *out_dir.parents) if not d.exists()]  # deepest first
     make_directory(out_dir)
     if not os.access(out_dir, os.W_OK | os.X_OK):
         raise InputError(f"output directory {out_dir} is not writable")
@@ -150,8 +151,8 @@ def staged_directory(out_dir: str | os.PathLike) -> Iterator[Path]:
         _replace_all(items, [out_dir / item.name for item in items])
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
-        if created:
-            with contextlib.suppress(OSError):
-                out_dir.rmdir()
+        with contextlib.suppress(OSError):  # only what this call made, and only while empty
+            for directory in created:
+                directory.rmdir()
         raise
     shutil.rmtree(staging, ignore_errors=True)
