@@ -76,3 +76,12 @@ def test_check_bad_input(capsys, tmp_path, sphere):
     code, _, err = run(capsys, "check", sphere, "--report", tmp_path / "no" / "dir" / "r.json")
     assert code == 2 and "does not exist" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sphere.obj"]
+
+
+def test_show_without_a_display_is_refused_before_the_check(capsys, tmp_path, sphere, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr("sys.platform", "linux")
+    code, out, err = run(capsys, "check", sphere, "--show")
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert "--show needs a display" in err and "--screenshot" in err

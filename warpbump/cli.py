@@ -306,7 +306,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="write the checked mesh, displaced when --height is given (.obj .ply .stl .glb .gltf)",
     )
-    ck.add_argument("--show", action="store_true", help="open an interactive pyvista window")
+    ck.add_argument(
+        "--show",
+        action="store_true",
+        help="open an interactive pyvista window (needs a display; else use --screenshot)",
+    )
     ck.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
 
     rs = sub.add_parser(
@@ -650,6 +654,11 @@ def cmd_check(args: argparse.Namespace) -> int:
         raise InputError(f"--scale must be a finite number of mesh units, got {args.scale}")
     if args.height is not None and args.scale is None:
         raise InputError("--height needs --scale (mesh units)")
+    if args.show:
+        from .viz.intersections import can_show_windows
+
+        if not can_show_windows():
+            raise InputError("--show needs a display (DISPLAY is not set): use --screenshot FILE.png")
     start = time.perf_counter()
     mesh = load_mesh(args.mesh)
     reference = None

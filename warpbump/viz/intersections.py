@@ -9,6 +9,7 @@ predicted folds as a translucent overlay, and a legend. With `screenshot` it ren
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +37,14 @@ def face_categories(flags: np.ndarray) -> np.ndarray:
     cat[(flags & int(IntersectionFlag.FLIPPED)) != 0] = 2
     cat[(flags & int(IntersectionFlag.INTERSECTING)) != 0] = 1
     return cat
+
+
+def can_show_windows() -> bool:
+    """Whether an interactive window can open: on Linux and the BSDs only with an X11 or
+    Wayland display (macOS and Windows always have one)."""
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def _pyvista():
