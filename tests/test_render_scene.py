@@ -116,3 +116,21 @@ def test_unreadable_mesh_file_is_reported_at_its_scene_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "Traceback" not in err
     assert f"{scene}:2: meshes.low.file: cannot read mesh" in err and "needs 3 numbers" in err
+
+
+def test_maps_directory_baked_for_another_mesh_is_warned(tmp_path):
+    from warpbump import procedural
+    from warpbump.bake import BakeConfig, bake
+    from warpbump.io.maps import save_maps
+
+    plane = procedural.plane(1.0, 2)  # 8 triangles; the scene shades a sphere
+    save_maps(bake(plane, plane, BakeConfig(size=16, maps=("height", "normal_tangent"))), tmp_path / "maps")
+    scene_file = tmp_path / "s.toml"
+    scene_file.write_text('[meshes.low]\ngenerator = "sphere"\n\n[maps]\ndirectory = "maps"\n')
+    said = []
+    run_scene(
+        load_scene(scene_file),
+        RunOptions(out_dir=tmp_path / "out", size=(8, 6), samples=1, modes=("normal",)),
+        progress=said.append,
+    )
+    assert any(m.startswith("warning:") and "8 triangles" in m for m in said), said
