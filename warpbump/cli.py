@@ -620,12 +620,12 @@ def cmd_check(args: argparse.Namespace) -> int:
     import numpy as np
 
     from .intersect import check_self_intersections, predict_folds
-    from .io.files import atomic_output, check_output_dir
+    from .io.files import atomic_output, check_output_file
     from .io.meshes import MESH_EXTENSIONS, load_mesh, save_mesh
 
     for path in (args.report, args.screenshot, args.save_mesh):
         if path:
-            check_output_dir(path)
+            check_output_file(path)
     if args.screenshot and Path(args.screenshot).suffix.lower() != ".png":
         raise InputError(f"--screenshot writes a PNG: name it .png, got {args.screenshot}")
     if args.save_mesh and Path(args.save_mesh).suffix.lower() not in MESH_EXTENSIONS:
@@ -747,7 +747,7 @@ def cmd_shade(args: argparse.Namespace) -> int:
 
     from .encoding import linear_to_srgb
     from .io import images
-    from .io.files import atomic_outputs, check_output_dir
+    from .io.files import atomic_outputs, check_output_file
     from .io.maps import baked_for, load_maps
     from .io.meshes import load_mesh
     from .shade import Camera, Light, ShadeConfig, ShadingMode, shade
@@ -761,7 +761,7 @@ def cmd_shade(args: argparse.Namespace) -> int:
     aovs = ("depth", "normal", "uv", "shadow") if args.aovs else ()
     aov_paths = [Path(f"{stem}_{aov}.exr") for aov in aovs]
     for path in [out, *aov_paths]:  # before any work
-        check_output_dir(path)
+        check_output_file(path)
     try:
         width, height = (int(v) for v in args.size.lower().split("x"))
     except ValueError:
@@ -921,7 +921,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        with _terminate_as_exit():
+        with _terminate_as_exit(args.command):
             return COMMANDS[args.command](args)
     except WarpbumpError as exc:
         print(f"warpbump {args.command}: error: {_one_line(exc)}", file=sys.stderr)
@@ -938,7 +938,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 @contextlib.contextmanager
-def _terminate_as_exit():
+def _terminate_as_exit(command: str):
     """SIGTERM (a job scheduler, `timeout`, `kill`) unwinds like an exception, so the writers'
     cleanup runs and no staging folder or temporary file is left; exit status 128 + 15."""
     if threading.current_thread() is not threading.main_thread():  # only there can it be set
@@ -946,7 +946,7 @@ def _terminate_as_exit():
         return
 
     def stop(signum, _frame):
-        print("warpbump: terminated", file=sys.stderr)
+        print(f"warpbump {command}: terminated", file=sys.stderr)
         raise SystemExit(128 + signum)
 
     previous = signal.signal(signal.SIGTERM, stop)

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mesh import Mesh, angle_weighted_corner_terms, weld_positions
+from .mesh import Mesh, angle_weighted_corner_terms, unit_vertex_sums, weld_positions
 from .microsurface import bilinear
 from .types import InputError
 
@@ -206,11 +206,7 @@ def _directions_per_position(directions, faces: np.ndarray, n_vertices: int) -> 
     d = np.asarray(directions, dtype=np.float64)
     if d.shape != (*faces.shape, 3) or not np.isfinite(d).all():
         raise InputError(f"directions must be finite with shape {(*faces.shape, 3)}, got {d.shape}")
-    d = d.reshape(-1, 3)
-    v = faces.reshape(-1)
-    sums = np.stack([np.bincount(v, weights=d[:, c], minlength=n_vertices) for c in range(3)], axis=1)
-    length = np.linalg.norm(sums, axis=1, keepdims=True)
-    return np.divide(sums, length, out=np.zeros_like(sums), where=length > 0)
+    return unit_vertex_sums(d, faces, n_vertices)
 
 
 def _finite(value, what: str) -> float:

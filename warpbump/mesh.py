@@ -221,10 +221,15 @@ def angle_weighted_corner_terms(positions: np.ndarray, faces: np.ndarray) -> np.
 def angle_weighted_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(V, 3) unit vertex normals: corner-angle-weighted sums of the face normals (zero for a
     vertex used only by degenerate faces)."""
-    w = angle_weighted_corner_terms(positions, faces).reshape(-1, 3)
+    return unit_vertex_sums(angle_weighted_corner_terms(positions, faces), faces, len(positions))
+
+
+def unit_vertex_sums(corner_vectors: np.ndarray, faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """(V, 3) normalised sums of (F, 3, 3) per-corner vectors over the corners of each vertex
+    (zero for a vertex no corner uses, or whose vectors cancel)."""
+    w = np.asarray(corner_vectors, dtype=np.float64).reshape(-1, 3)
     v = np.asarray(faces).reshape(-1)
-    n = len(positions)
-    sums = np.stack([np.bincount(v, weights=w[:, c], minlength=n) for c in range(3)], axis=1)
+    sums = np.stack([np.bincount(v, weights=w[:, c], minlength=n_vertices) for c in range(3)], axis=1)
     return _normalize(sums)
 
 

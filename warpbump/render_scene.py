@@ -43,21 +43,14 @@ class RunOptions:
 
 def run_scene(scene: Scene, options: RunOptions | None = None, progress: Progress | None = None) -> dict:
     """Run `scene`; returns the report (also written as report.json). See the module docstring."""
-    from .io.files import check_output_directory, make_directory
+    from .io.files import check_output_directory, made_directory
 
     options = options or RunOptions()
     say = progress or (lambda _msg: None)
     out = Path(options.out_dir) if options.out_dir else scene.output.directory
     check_output_directory(out)  # a read-only place fails now, not after the bake
-    created = not out.exists()
-    make_directory(out)
-    try:
+    with made_directory(out):  # a run that fails before writing anything leaves no empty folder
         return _run(scene, options, say, out)
-    except BaseException:
-        # a run that fails before writing anything leaves no empty directory behind
-        if created and out.is_dir() and not any(out.iterdir()):
-            out.rmdir()
-        raise
 
 
 def _run(scene: Scene, options: RunOptions, say: Progress, out: Path) -> dict:

@@ -32,8 +32,9 @@ def check_input_file(path: str | os.PathLike, extensions: tuple[str, ...], *, wh
     return path
 
 
-def check_output_dir(path: str | os.PathLike) -> Path:
-    """Check that the directory that will hold `path` exists and is writable."""
+def check_output_file(path: str | os.PathLike) -> Path:
+    """Check, before any work, that output file `path` can be written: its directory exists and
+    is writable, and `path` is not a directory."""
     path = Path(path)
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
@@ -75,6 +76,23 @@ def make_directory(path: str | os.PathLike) -> Path:
 
 
 @contextlib.contextmanager
+def made_directory(path: str | os.PathLike) -> Iterator[Path]:
+    """`make_directory`, undone on failure: if the body raises, the directories this call created
+    (`path` and missing parents, deepest first) are removed again while they are empty, so a
+    failed run leaves no empty folder behind; one that already held something stays."""
+    path = Path(path)
+    created = [d for d in (path, *path.parents) if not d.exists()]  # deepest first
+    make_directory(path)
+    try:
+        yield path
+    except BaseException:
+        with contextlib.suppress(OSError):  # rmdir refuses a directory that is not empty
+            for directory in created:
+                directory.rmdir()
+        raise
+
+
+@contextlib.contextmanager
 def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path next to `path`; on success it replaces `path` in one rename, on any
     exception it is deleted, so a failed run never leaves a partial or corrupt output file.
@@ -90,7 +108,7 @@ def atomic_outputs(paths: list[str | os.PathLike]) -> Iterator[list[Path]]:
     """`atomic_output` for a set of files that belong together (an image and its AOVs): yields
     one temporary path next to each; only once every one is written do they replace their
     targets, so a failure leaves every existing file as it was and no new one behind."""
-    targets = [check_output_dir(p) for p in paths]
+    targets = [check_output_file(p) for p in paths]
     with contextlib.ExitStack() as stack:
         temps = [stack.enter_context(_temporary_next_to(t)) for t in targets]
         yield temps
@@ -140,19 +158,13 @@ def staged_directory(out_dir: str | os.PathLike) -> Iterator[Path]:
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"output {out_dir} exists and is not a directory")
-    created = [d for d in (out_dir, *out_dir.parents) if not d.exists()]  # deepest first
-    make_directory(out_dir)
-    if not os.access(out_dir, os.W_OK | os.X_OK):
-        raise InputError(f"output directory {out_dir} is not writable")
-    staging = Path(tempfile.mkdtemp(prefix=".staging.", dir=out_dir))
-    try:
-        yield staging
-        items = sorted(staging.iterdir())
-        _replace_all(items, [out_dir / item.name for item in items])
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        with contextlib.suppress(OSError):  # only what this call made, and only while empty
-            for directory in created:
-                directory.rmdir()
-        raise
-    shutil.rmtree(staging, ignore_errors=True)
+    with made_directory(out_dir):
+        if not os.access(out_dir, os.W_OK | os.X_OK):
+            raise InputError(f"output directory {out_dir} is not writable")
+        staging = Path(tempfile.mkdtemp(prefix=".staging.", dir=out_dir))
+        try:
+            yield staging
+            items = sorted(staging.iterdir())
+            _replace_all(items, [out_dir / item.name for item in items])
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from ..types import InputError
-from .files import atomic_output, check_input_file, check_output_dir
+from .files import atomic_output, check_input_file, check_output_file
 
 IMAGE_EXTENSIONS = (".png", ".exr")
 
@@ -230,7 +230,7 @@ def write_image(
             f"unsupported image format {path.suffix or '(no extension)'} for {path}; "
             f"use one of {', '.join(IMAGE_EXTENSIONS)}"
         )
-    check_output_dir(path)
+    check_output_file(path)
     data = _as_image_array(data)
     if suffix == ".png":
         if exr_type != "float":
