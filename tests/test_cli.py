@@ -217,10 +217,11 @@ def test_bake_warns_when_the_meshes_do_not_meet(capsys, tmp_path, meshes):
     assert json.loads((tmp_path / "m" / "bake.json").read_text())["warnings"]
 
 
-def test_console_script_has_no_traceback(tmp_path):
-    """The installed entry point, as a separate process: clean one-line error and exit code 2."""
+@pytest.mark.parametrize("module", ["warpbump", "warpbump.cli"])
+def test_console_script_has_no_traceback(tmp_path, module):
+    """`python -m warpbump` as a separate process: clean one-line error and exit code 2."""
     proc = subprocess.run(
-        [sys.executable, "-m", "warpbump.cli", "info", str(tmp_path / "nope.obj")],
+        [sys.executable, "-m", module, "info", str(tmp_path / "nope.obj")],
         capture_output=True,
         text=True,
         timeout=120,
