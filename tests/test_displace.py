@@ -113,6 +113,26 @@ def test_copy_weighting_is_per_uv_copy_not_per_corner():
     assert out.displacement[0] == pytest.approx(0.5)  # (0 + 1)/2, not (0 + 0 + 0 + 1)/4
 
 
+def test_uv_copies_match_a_dictionary():
+    """`_unique_copies` groups corners by (position, UV bits, -0.0 == 0.0) like a dict would, and
+    names each group's first corner; positions with one UV and with several are mixed."""
+    from warpbump.displace import _unique_copies
+
+    rng = np.random.default_rng(3)
+    for n in (1, 7, 300):
+        vertex = rng.integers(0, max(n // 3, 1), n)
+        uv = rng.integers(0, 3, (n, 2)) * 0.5
+        uv[rng.random(n) < 0.7] = [0.25, 0.75]  # most corners agree, as off UV seams
+        uv[rng.random(uv.shape) < 0.1] *= -1.0
+        copy, first = _unique_copies(vertex, uv)
+        groups: dict = {}
+        for corner, key in enumerate(zip(vertex.tolist(), (uv + 0.0).tolist(), strict=True)):
+            groups.setdefault((key[0], tuple(key[1])), []).append(corner)
+        assert len(first) == len(groups) and sorted(first.tolist()) == sorted(g[0] for g in groups.values())
+        for members in groups.values():
+            assert len(set(copy[members].tolist())) == 1 and first[copy[members[0]]] == members[0]
+
+
 def test_hard_edges_do_not_crack_and_stay_hard():
     box = tessellate(procedural.box(), levels=2)
     out = displace(box, np.full((4, 4), 1.0), scale=0.1)

@@ -116,6 +116,37 @@ def test_weld_positions_is_stable():
     assert u.tolist() == [[1, 0, 0], [0, 0, 0]] and inv.tolist() == [0, 1, 0, 1]
 
 
+def _weld_oracle(positions):
+    """Plain Python: rows merged by value (-0.0 == 0.0), in order of first appearance."""
+    index, unique, inverse = {}, [], []
+    for row in positions.tolist():
+        key = tuple(v + 0.0 for v in row)
+        if key not in index:
+            index[key] = len(unique)
+            unique.append(key)
+        inverse.append(index[key])
+    return np.array(unique).reshape(-1, 3), np.array(inverse, dtype=np.int64)
+
+
+@pytest.mark.parametrize("collide", [False, True])
+def test_weld_positions_matches_a_dictionary(monkeypatch, collide):
+    """Random rows with many copies and signed zeros; with `collide` every row hashes alike, so
+    the exact comparison among hash-sharing rows decides alone."""
+    import warpbump.mesh as mesh_module
+
+    if collide:
+        monkeypatch.setattr(mesh_module, "_HASH_PRIMES", np.zeros(3, dtype=np.uint64))
+    rng = np.random.default_rng(7)
+    for n in (0, 1, 5, 400):
+        pool = rng.integers(-2, 3, (max(n // 4, 1), 3)) * 0.5
+        p = pool[rng.integers(0, len(pool), n)]
+        p[rng.random(p.shape) < 0.2] *= -1.0  # signed zeros among them
+        unique, inverse = weld_positions(p)
+        want_unique, want_inverse = _weld_oracle(p)
+        assert np.array_equal(unique, want_unique) and np.array_equal(inverse, want_inverse)
+        assert np.array_equal(unique[inverse], p + 0.0)
+
+
 @pytest.mark.parametrize(
     ("name", "content", "message"),
     [

@@ -103,8 +103,9 @@ class Mesh:
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned bounds (min (3,), max (3,)) of the referenced vertices, object space."""
-        used = self.positions[np.unique(self.faces)]
-        return used.min(axis=0), used.max(axis=0)
+        used = np.zeros(len(self.positions), dtype=bool)
+        used[self.faces.reshape(-1)] = True  # a mask, not np.unique: no sort of every corner
+        return self.positions[used].min(axis=0), self.positions[used].max(axis=0)
 
     def diagonal(self) -> float:
         """Length of the bounding-box diagonal, in mesh units."""
@@ -233,6 +234,10 @@ def unit_vertex_sums(corner_vectors: np.ndarray, faces: np.ndarray, n_vertices: 
     return _normalize(sums)
 
 
+# odd 64-bit multipliers (from splitmix64) mixing a position's three coordinate bit patterns
+_HASH_PRIMES = np.array([0x9E3779B97F4A7C15, 0xBF58476D1CE4E5B9, 0x94D049BB133111EB], dtype=np.uint64)
+
+
 def weld_positions(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Merge bit-identical positions.
 
@@ -242,12 +247,23 @@ def weld_positions(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     positions = np.ascontiguousarray(positions, dtype=np.float64)
     # +0.0 and -0.0 compare equal but differ in bytes: canonicalise first.
-    canon = positions + 0.0
-    _, first, inverse = np.unique(canon, axis=0, return_index=True, return_inverse=True)
-    order = np.argsort(first, kind="stable")
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    return canon[first[order]], rank[inverse.reshape(-1)]
+    canon = positions.reshape(-1, 3) + 0.0
+    n = len(canon)
+    # Only rows whose 64-bit hash of the bits is shared can be copies of each other: hashing and a
+    # value sort are linear-ish, where np.unique(axis=0) sorts every row lexicographically (6 s
+    # for a 3.6 M-vertex micro-mesh, which has no copies at all).
+    bits = canon.view(np.uint64)
+    hashed = bits[:, 0] * _HASH_PRIMES[0] ^ bits[:, 1] * _HASH_PRIMES[1] ^ bits[:, 2] * _HASH_PRIMES[2]
+    ordered = np.sort(hashed)
+    shared = np.unique(ordered[1:][ordered[1:] == ordered[:-1]])
+    representative = np.arange(n)
+    if len(shared):
+        suspects = np.flatnonzero(np.isin(hashed, shared))
+        _, first, inverse = np.unique(canon[suspects], axis=0, return_index=True, return_inverse=True)
+        representative[suspects] = suspects[first][inverse.reshape(-1)]  # first row of its copies
+    is_first = representative == np.arange(n)
+    rank = np.cumsum(is_first) - 1
+    return canon[is_first], rank[representative]
 
 
 def _normalize(v: np.ndarray) -> np.ndarray:
