@@ -116,6 +116,44 @@ def test_weld_positions_is_stable():
     assert u.tolist() == [[1, 0, 0], [0, 0, 0]] and inv.tolist() == [0, 1, 0, 1]
 
 
+def test_angle_weighted_normals_are_triangulation_invariant_at_a_cube_corner():
+    """Thürmer–Wüthrich weighting: a cube corner's normal is (1, 1, 1)/√3 however its three faces
+    are split and however large they are: one face is a fan of 3 triangles, two are of 2."""
+    from warpbump.mesh import angle_weighted_normals
+
+    o, x, y, z = [0, 0, 0], [-1, 0, 0], [0, -1, 0], [0, 0, -1]
+    # the z = 0 face is wider than the others (xy at x = −2): area weights would tilt the normal
+    xy, yz, zx, xy2 = [-2, -1, 0], [0, -1, -1], [-1, 0, -1], [-0.3, -1, 0]
+    pos = np.array([o, x, y, z, xy, yz, zx, xy2], float)
+    # the cube fills the negative octant; every triangle is wound inwards (normals −x, −y, −z)
+    faces = np.array([[0, 2, 7], [0, 7, 4], [0, 4, 1], [0, 3, 5], [0, 5, 2], [0, 1, 6], [0, 6, 3]])
+    normal = angle_weighted_normals(pos, faces)[0]
+    np.testing.assert_allclose(normal, np.full(3, -1 / np.sqrt(3)), atol=1e-15)
+
+
+def test_angle_weighted_corner_terms_match_a_per_corner_loop():
+    """Against plain Python per corner (atan2 of |e1 × e2| and e1 · e2; corner 0's unit normal),
+    with needle-thin and collapsed faces among random ones."""
+    import math
+
+    from warpbump.mesh import angle_weighted_corner_terms
+
+    rng = np.random.default_rng(5)
+    pos = rng.normal(size=(40, 3))
+    pos[1] = pos[0] + [1e-9, 0, 0]  # a needle with vertices 0 and 1
+    pos[3] = pos[2]  # a collapsed edge
+    faces = np.vstack([[[0, 1, 5], [2, 3, 6], [7, 7, 7]], rng.integers(0, 40, (60, 3))])
+    got = angle_weighted_corner_terms(pos, faces)
+    for f, tri in enumerate(faces):
+        p = [np.asarray(pos[i], float) for i in tri]
+        n0 = np.cross(p[1] - p[0], p[2] - p[0])
+        unit = n0 / np.linalg.norm(n0) if np.linalg.norm(n0) > 0 else np.zeros(3)
+        for k in range(3):
+            a, b = p[(k + 1) % 3] - p[k], p[(k + 2) % 3] - p[k]
+            angle = math.atan2(float(np.linalg.norm(np.cross(a, b))), float(a @ b))
+            np.testing.assert_allclose(got[f, k], angle * unit, rtol=1e-12, atol=1e-300)
+
+
 def _weld_oracle(positions):
     """Plain Python: rows merged by value (-0.0 == 0.0), in order of first appearance."""
     index, unique, inverse = {}, [], []

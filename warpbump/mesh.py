@@ -211,12 +211,27 @@ def angle_weighted_corner_terms(positions: np.ndarray, faces: np.ndarray) -> np.
     """(F, 3, 3) corner angle × unit face normal of every face corner (zero for degenerate
     faces): the terms angle-weighted vertex normals sum (angle = atan2(|e1 × e2|, e1 · e2), which
     stays accurate for needle-thin corners where arccos does not)."""
-    p = np.asarray(positions, dtype=np.float64)[faces]
-    e_next = np.roll(p, -1, axis=1) - p  # corner k → k+1
-    e_prev = np.roll(p, 1, axis=1) - p  # corner k → k−1
-    cross = np.cross(e_next, e_prev)
-    angle = np.arctan2(np.linalg.norm(cross, axis=-1), np.einsum("fkc,fkc->fk", e_next, e_prev))
-    return angle[..., None] * _normalize(cross[:, 0])[:, None, :]
+    pos = np.asarray(positions, dtype=np.float64)
+    # (3, F) coordinate rows per corner: whole-row arithmetic instead of np.cross and np.roll on
+    # (F, 3, 3) arrays, which were 60 % of the time for a 7 M-triangle micro-mesh
+    corner = [pos[faces[:, k]].T for k in range(3)]
+    terms = np.empty((len(faces), 3, 3))
+    for k in range(3):
+        e_next = corner[(k + 1) % 3] - corner[k]  # corner k → k+1
+        e_prev = corner[(k + 2) % 3] - corner[k]  # corner k → k−1
+        cross = np.stack(
+            [
+                e_next[1] * e_prev[2] - e_next[2] * e_prev[1],
+                e_next[2] * e_prev[0] - e_next[0] * e_prev[2],
+                e_next[0] * e_prev[1] - e_next[1] * e_prev[0],
+            ]
+        )
+        length = np.sqrt(cross[0] * cross[0] + cross[1] * cross[1] + cross[2] * cross[2])
+        angle = np.arctan2(length, e_next[0] * e_prev[0] + e_next[1] * e_prev[1] + e_next[2] * e_prev[2])
+        if k == 0:  # the face's unit normal, from corner 0 as before
+            normal = np.divide(cross, length, out=np.zeros_like(cross), where=length > 0)
+        terms[:, k, :] = (angle * normal).T
+    return terms
 
 
 def angle_weighted_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
