@@ -132,7 +132,7 @@ def tessellate(
     else:
         while True:
             marked = _too_long(state, edge_length, texels)
-            if not marked.any():
+            if marked is None or not marked.any():
                 break
             if passes >= max_levels:
                 raise InputError(
@@ -192,17 +192,26 @@ def _edge_count(state: _State) -> int:
     return len(state.edges()[1])
 
 
-def _too_long(state: _State, edge_length: float | None, texels: np.ndarray | None) -> np.ndarray:
-    """(E,) bool: the unique edges an adaptive pass must split."""
-    eid, lo, hi = state.edges()
-    marked = np.zeros(len(lo), dtype=bool)
-    if edge_length is not None:
-        marked |= np.linalg.norm(state.positions[hi] - state.positions[lo], axis=1) > edge_length
+def _too_long(state: _State, edge_length: float | None, texels: np.ndarray | None) -> np.ndarray | None:
+    """(E,) bool: the unique edges an adaptive pass must split (None: none, and the unique edges
+    were not needed to tell — finding them is the costliest step of the last pass)."""
+    side = None
     if texels is not None:
         uv = state.uvs
         d = (np.roll(uv, -1, axis=1) - uv) * texels  # (F, 3, 2): face edge k in texels, this side
         side = np.einsum("fkc,fkc->fk", d, d) > 1.0
-        marked[eid[side]] = True
+    too_far = None
+    if edge_length is not None:
+        f = state.faces
+        p = state.positions
+        too_far = np.linalg.norm(p[np.roll(f, -1, axis=1)] - p[f], axis=-1) > edge_length  # (F, 3)
+    if not ((side is not None and side.any()) or (too_far is not None and too_far.any())):
+        return None
+    eid, lo, hi = state.edges()
+    marked = np.zeros(len(lo), dtype=bool)
+    for face_edges in (side, too_far):
+        if face_edges is not None:
+            marked[eid[face_edges]] = True
     marked &= lo != hi  # a collapsed edge has nothing to split
     return marked
 
