@@ -116,7 +116,7 @@ def tessellate(
         mesh.require_uvs()
 
     positions, inverse = weld_positions(mesh.positions)
-    state = _State(
+    state = _State.start(
         positions,
         inverse[mesh.faces],
         mesh.corner_uvs,
@@ -145,8 +145,8 @@ def tessellate(
     out = Mesh(
         state.positions,
         state.faces,
-        state.uvs,
-        state.normals,
+        state.corner_values(0, 2) if state.has_uvs else None,
+        state.corner_values(2 * state.has_uvs, 3) if state.has_normals else None,
         state.source,
         name=mesh.name,
         metadata=dict(mesh.metadata),
@@ -165,15 +165,40 @@ def tessellate(
 
 # ------------------------------------------------------------------------------------ internals
 class _State:
-    """The mesh being refined: welded positions, faces, optional corner UVs/normals, source ids."""
+    """The mesh being refined: welded positions, faces, source ids, and the corner attributes.
 
-    def __init__(self, positions, faces, uvs, normals, source):
+    Corner attributes (UVs, then normals: the columns of `values`) are stored once per distinct
+    value and referenced per corner by `attributes` (F, 3): a pass appends each split face edge's
+    midpoint value ``0.5·(a + b)`` and moves only the (F, 3) indices, not (F, 3, 5) floats — the
+    same numbers as carrying them per corner, with a fifth of the data moved."""
+
+    def __init__(self, positions, faces, attributes, values, has_uvs, has_normals, source):
         self.positions = positions
         self.faces = faces
-        self.uvs = uvs
-        self.normals = normals
+        self.attributes = attributes  # (F, 3) int64 rows of `values`, or None without attributes
+        self.values = values  # (A, 2·has_uvs + 3·has_normals) float64, or None
+        self.has_uvs = has_uvs
+        self.has_normals = has_normals
         self.source = source
         self._edges = None
+
+    @classmethod
+    def start(cls, positions, faces, uvs, normals, source) -> _State:
+        columns = [
+            np.asarray(a, dtype=np.float64).reshape(-1, a.shape[-1]) for a in (uvs, normals) if a is not None
+        ]
+        if not columns:
+            return cls(positions, faces, None, None, False, False, source)
+        values = np.concatenate(columns, axis=1)
+        attributes = np.arange(len(values), dtype=np.int64).reshape(-1, 3)
+        return cls(positions, faces, attributes, values, uvs is not None, normals is not None, source)
+
+    def replace(self, positions, faces, attributes, values, source) -> _State:
+        return _State(positions, faces, attributes, values, self.has_uvs, self.has_normals, source)
+
+    def corner_values(self, first: int, width: int) -> np.ndarray:
+        """(F, 3, width) columns first … first + width − 1 of every corner's attribute values."""
+        return self.values[:, first : first + width][self.attributes]
 
     def edges(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(edge id per face edge (F, 3), lo (E,), hi (E,)); face edge k runs corner k → k+1."""
@@ -197,7 +222,7 @@ def _too_long(state: _State, edge_length: float | None, texels: np.ndarray | Non
     were not needed to tell — finding them is the costliest step of the last pass)."""
     side = None
     if texels is not None:
-        uv = state.uvs
+        uv = state.corner_values(0, 2)
         d = (np.roll(uv, -1, axis=1) - uv) * texels  # (F, 3, 2): face edge k in texels, this side
         side = np.einsum("fkc,fkc->fk", d, d) > 1.0
     too_far = None
@@ -235,19 +260,17 @@ def _split_pass(state: _State, marked: np.ndarray, max_faces: int | None = None)
         _check_faces(total, max_faces)
     start = np.cumsum(n_children) - n_children
     faces = np.empty((total, 3), dtype=np.int64)
-    uvs = None if state.uvs is None else np.empty((total, 3, 2))
-    normals = None if state.normals is None else np.empty((total, 3, 3))
+    has_attributes = state.attributes is not None
+    attributes = np.empty((total, 3), dtype=np.int64) if has_attributes else None
     source = np.repeat(state.source, n_children)
     # unchanged faces are copied; the others are rebuilt from templates
     kept = np.flatnonzero(count == 0)
     if len(kept) == len(count):
-        return _State(positions, state.faces, state.uvs, state.normals, state.source)
+        return state.replace(positions, state.faces, state.attributes, state.values, state.source)
     if len(kept):
         faces[start[kept]] = state.faces[kept]
-        if uvs is not None:
-            uvs[start[kept]] = state.uvs[kept]
-        if normals is not None:
-            normals[start[kept]] = state.normals[kept]
+        if has_attributes:
+            attributes[start[kept]] = state.attributes[kept]
     split = slice(None) if len(kept) == 0 else np.flatnonzero(count > 0)
     fmark, count, start = fmark[split], count[split], start[split]
 
@@ -263,16 +286,16 @@ def _split_pass(state: _State, marked: np.ndarray, max_faces: int | None = None)
         a = a[split]
         return a if rot is None else np.take_along_axis(a, rot.reshape(rot.shape + (1,) * (a.ndim - 2)), 1)
 
-    def local(attr):  # (n, 6, C): the corners, then the face's own edge-midpoint values
-        c = rotate(attr)
-        if c is None:
-            return None
-        # normals stay unnormalised: the result's are normalize(linear interpolation) of the input's
-        return np.concatenate([c, 0.5 * (c + np.roll(c, -1, axis=1))], axis=1)
-
     local_v = np.concatenate([rotate(state.faces), mid_index[rotate(eid)]], axis=1)
-    local_uv = local(state.uvs)
-    local_n = local(state.normals)
+    values, local_a = state.values, None
+    if has_attributes:
+        # (n, 6): the corners' attribute rows, then new rows for the face's own edge midpoints
+        # (normals stay unnormalised: the result's are normalize(linear interpolation) of the input's)
+        corner_a = rotate(state.attributes)
+        mids = 0.5 * (values[corner_a] + values[np.roll(corner_a, -1, axis=1)])
+        new_rows = len(values) + np.arange(mids.shape[0] * 3, dtype=np.int64).reshape(-1, 3)
+        values = np.concatenate([values, mids.reshape(-1, values.shape[1])])
+        local_a = np.concatenate([corner_a, new_rows], axis=1)
 
     # two marked edges: cut the quad c0 m01 m12 c2 along its shorter diagonal (ties: c0–m12)
     pattern = count.copy()
@@ -293,11 +316,9 @@ def _split_pass(state: _State, marked: np.ndarray, max_faces: int | None = None)
         else:
             dst = (start[sel][:, None] + np.arange(len(tpl))).reshape(-1)
         faces[dst] = (local_v if whole else local_v[sel])[:, tpl].reshape(-1, 3)
-        if uvs is not None:
-            uvs[dst] = (local_uv if whole else local_uv[sel])[:, tpl].reshape(-1, 3, 2)
-        if normals is not None:
-            normals[dst] = (local_n if whole else local_n[sel])[:, tpl].reshape(-1, 3, 3)
-    return _State(positions, faces, uvs, normals, source)
+        if has_attributes:
+            attributes[dst] = (local_a if whole else local_a[sel])[:, tpl].reshape(-1, 3)
+    return state.replace(positions, faces, attributes, values, source)
 
 
 def _check_faces(n: int, max_faces: int) -> None:
