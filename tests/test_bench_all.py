@@ -36,3 +36,17 @@ def test_bench_all_quick_reports_every_section(tmp_path):
     table = (tmp_path / "bench_all.md").read_text()
     for title in ("## Bake", "## Shade", "## Self-intersection", "## BVH"):
         assert title in table
+
+
+def test_bench_micro_mesh_reports_its_stages():
+    script = os.path.join(os.path.dirname(SCRIPT), "bench_micro_mesh.py")
+    run = subprocess.run(
+        [sys.executable, script, "--map", "32", "--subdivision", "1", "--repeat", "1"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    row = json.loads(run.stdout.splitlines()[-1])
+    assert row["what"] == "micro_mesh_build" and row["faces"] > 3968  # more than the base sphere
+    assert all(row[f"{stage}_s"] > 0 for stage in ("tessellate", "displace", "micro_mesh"))
