@@ -8,6 +8,9 @@ rule is in `warpbump.kernels.horizon`.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import warp as wp
 
@@ -55,11 +58,20 @@ def horizon_map(
     h_wp = wp.array(np.ascontiguousarray(h, dtype=np.float32), dtype=float, device=dev)
     s_wp = wp.array(np.ascontiguousarray(size), dtype=float, device=dev)
     out = wp.empty((*h.shape, directions), dtype=float, device=dev)
-    wp.launch(
-        horizon_kernel,
-        dim=(*h.shape, directions),
-        inputs=[h_wp, s_wp, int(directions), int(max_distance), int(border == BorderMode.WRAP)],
-        outputs=[out],
-        device=dev,
-    )
+    inputs = [h_wp, s_wp, int(directions), int(max_distance), int(border == BorderMode.WRAP)]
+    rows, cols = h.shape
+
+    def launch(row0: int, n_rows: int) -> None:
+        dim = (n_rows, cols, directions)
+        wp.launch(horizon_kernel, dim=dim, inputs=[*inputs, row0], outputs=[out], device=dev)
+
+    if dev.is_cuda:
+        launch(0, rows)
+    else:
+        # Warp runs a CPU launch on one thread but releases the GIL: row chunks on a pool keep
+        # every core busy (disjoint rows, so the result does not depend on the split)
+        workers = os.cpu_count() or 1
+        chunk = max(1, -(-rows // (4 * workers)))
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            list(pool.map(lambda r: launch(r, min(chunk, rows - r)), range(0, rows, chunk)))
     return out.numpy()

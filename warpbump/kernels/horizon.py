@@ -36,10 +36,13 @@ def horizon_kernel(
     directions: int,
     max_steps: int,
     wrap: int,
+    row0: int,
     out: wp.array3d(dtype=float),
 ):
-    """dim = (H, W, K): horizon angle in radians of texel (y, x) in direction k (module doc)."""
-    y, x, k = wp.tid()
+    """dim = (rows, W, K): horizon angle in radians of texel (row0 + row, x) in direction k
+    (module doc); a launch covers rows row0 … row0 + rows − 1 (the CPU launches row chunks)."""
+    row, x, k = wp.tid()
+    y = row0 + row
     phi = 2.0 * wp.pi * float(k) / float(directions)
     dx = wp.cos(phi)
     dy = -wp.sin(phi)  # +v is up: rows decrease
