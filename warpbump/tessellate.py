@@ -169,8 +169,8 @@ class _State:
 
     Corner attributes (UVs, then normals: the columns of `values`) are stored once per distinct
     value and referenced per corner by `attributes` (F, 3): a pass appends each split face edge's
-    midpoint value ``0.5·(a + b)`` and moves only the (F, 3) indices, not (F, 3, 5) floats — the
-    same numbers as carrying them per corner, with a fifth of the data moved."""
+    midpoint value ``0.5·(a + b)`` once, and the templates then move (F, 3) indices instead of
+    (F, 3, 5) floats — the same numbers as carrying the values per corner."""
 
     def __init__(self, positions, faces, attributes, values, has_uvs, has_normals, source):
         self.positions = positions
