@@ -133,6 +133,22 @@ def test_uv_copies_match_a_dictionary():
             assert len(set(copy[members].tolist())) == 1 and first[copy[members[0]]] == members[0]
 
 
+def test_displacement_does_not_depend_on_the_order_of_faces():
+    """A position's UV copies are summed in UV order, not in the order its corners come: the same
+    fan listed face by face in any order moves its centre by exactly the same amount (to the bit;
+    three copies, so a different order of summation would round differently)."""
+    img = np.array([[0.1, 0.2, 0.4]])
+    pos = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]], float)
+    faces = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4]])
+    uv = np.full((3, 3, 2), 0.5)
+    uv[:, 0, 0] = [5 / 6, 1 / 6, 1 / 2]  # the centre's copy in each face: texels 2, 0, 1
+    moved = set()
+    for order in ([0, 1, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]):
+        out = displace(Mesh(pos, faces[order], uv[order]), img, scale=1.0, wrap=False)
+        moved.add(float(out.displacement[0]))
+    assert moved == {((0.1 + 0.2) + 0.4) / 3}
+
+
 def test_hard_edges_do_not_crack_and_stay_hard():
     box = tessellate(procedural.box(), levels=2)
     out = displace(box, np.full((4, 4), 1.0), scale=0.1)

@@ -166,6 +166,15 @@ def _weld_oracle(positions):
     return np.array(unique).reshape(-1, 3), np.array(inverse, dtype=np.int64)
 
 
+def test_weld_hash_spreads_grid_coordinates():
+    """Integer and dyadic coordinates (grids, boxes and their midpoints) end in dozens of zero
+    bits: their row hashes must still differ, or welding falls back to sorting every row."""
+    from warpbump.mesh import _row_hashes
+
+    grid = np.stack(np.meshgrid(*[np.arange(40) * 0.5] * 3, indexing="ij"), -1).reshape(-1, 3)
+    assert len(np.unique(_row_hashes(grid + 0.0))) == len(grid)
+
+
 @pytest.mark.parametrize("collide", [False, True])
 def test_weld_positions_matches_a_dictionary(monkeypatch, collide):
     """Random rows with many copies and signed zeros; with `collide` every row hashes alike, so
@@ -173,7 +182,7 @@ def test_weld_positions_matches_a_dictionary(monkeypatch, collide):
     import warpbump.mesh as mesh_module
 
     if collide:
-        monkeypatch.setattr(mesh_module, "_HASH_PRIMES", np.zeros(3, dtype=np.uint64))
+        monkeypatch.setattr(mesh_module, "_row_hashes", lambda rows: np.zeros(len(rows), np.uint64))
     rng = np.random.default_rng(7)
     for n in (0, 1, 5, 400):
         pool = rng.integers(-2, 3, (max(n // 4, 1), 3)) * 0.5

@@ -242,25 +242,33 @@ def _unique_copies(vertex: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np.n
     """Group corners by (vertex, uv bits). Returns (copy id per corner, first corner of each copy)."""
     bits = (uv + 0.0).view(np.int64)  # +0.0: -0.0 and 0.0 are one UV
     corners = np.arange(len(vertex))
-    # Most positions have one UV (all but those on seams): each used position's first corner
-    # starts a copy, and only the corners whose UV differs from it are sorted — a lexsort of
-    # every corner took 12 s for a 7 M-triangle micro-mesh.
+    # Most positions have one UV (all but those on seams): each such position's first corner
+    # starts its only copy, and only the corners of positions with several UVs are sorted — a
+    # lexsort of every corner took 12 s for a 7 M-triangle micro-mesh.
     first = np.full(int(vertex.max(initial=-1)) + 1, len(vertex), dtype=np.int64)
     np.minimum.at(first, vertex, corners)
-    used = np.flatnonzero(first < len(vertex))
-    copy_of_position = np.zeros(len(first), dtype=np.int64)
-    copy_of_position[used] = np.arange(len(used))
-    copy = copy_of_position[vertex]
     own = first[vertex]
-    other = np.flatnonzero((bits[:, 0] != bits[own, 0]) | (bits[:, 1] != bits[own, 1]))
-    if len(other) == 0:
-        return copy, first[used]
-    order = other[np.lexsort((bits[other, 1], bits[other, 0], vertex[other]))]
+    differs = (bits[:, 0] != bits[own, 0]) | (bits[:, 1] != bits[own, 1])
+    # all corners of a position with several UVs are sorted (not only those differing from its
+    # first): its copies then come in (uv bits) order, as from a full sort, and the per-position
+    # sums over copies (bincount, in copy order) round as before
+    mixed = np.zeros(len(first), dtype=bool)
+    mixed[vertex[differs]] = True
+    single = np.flatnonzero((first < len(vertex)) & ~mixed)
+    copy = np.empty(len(vertex), dtype=np.int64)
+    copy_of_position = np.zeros(len(first), dtype=np.int64)
+    copy_of_position[single] = np.arange(len(single))
+    plain = ~mixed[vertex]
+    copy[plain] = copy_of_position[vertex[plain]]
+    if not differs.any():
+        return copy, first[single]
+    seam = np.flatnonzero(~plain)
+    order = seam[np.lexsort((bits[seam, 1], bits[seam, 0], vertex[seam]))]
     v, b = vertex[order], bits[order]
     new = np.ones(len(order), dtype=bool)
     new[1:] = (v[1:] != v[:-1]) | (b[1:, 0] != b[:-1, 0]) | (b[1:, 1] != b[:-1, 1])
-    copy[order] = len(used) + np.cumsum(new) - 1
-    return copy, np.concatenate([first[used], order[new]])
+    copy[order] = len(single) + np.cumsum(new) - 1
+    return copy, np.concatenate([first[single], order[new]])
 
 
 def _vector_offsets(base, normals, image, scale, mid_level, wrap) -> np.ndarray:

@@ -249,8 +249,19 @@ def unit_vertex_sums(corner_vectors: np.ndarray, faces: np.ndarray, n_vertices: 
     return _normalize(sums)
 
 
-# odd 64-bit multipliers (from splitmix64) mixing a position's three coordinate bit patterns
-_HASH_PRIMES = np.array([0x9E3779B97F4A7C15, 0xBF58476D1CE4E5B9, 0x94D049BB133111EB], dtype=np.uint64)
+def _mix64(x: np.ndarray) -> np.ndarray:
+    """splitmix64's finaliser: every input bit reaches every output bit. (A bare odd multiply keeps
+    its input's trailing zero bits, and integer or dyadic coordinates — a grid, a box and its
+    midpoints — have dozens: nearly every row then shared a hash with another.)"""
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return x ^ (x >> np.uint64(31))
+
+
+def _row_hashes(rows: np.ndarray) -> np.ndarray:
+    """(N,) uint64 hash of each row of (N, 3) float64 `rows`, from their bit patterns."""
+    bits = rows.view(np.uint64)
+    return _mix64(_mix64(_mix64(bits[:, 0]) ^ bits[:, 1]) ^ bits[:, 2])
 
 
 def weld_positions(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -267,8 +278,7 @@ def weld_positions(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     # Only rows whose 64-bit hash of the bits is shared can be copies of each other: hashing and a
     # value sort are linear-ish, where np.unique(axis=0) sorts every row lexicographically (6 s
     # for a 3.6 M-vertex micro-mesh, which has no copies at all).
-    bits = canon.view(np.uint64)
-    hashed = bits[:, 0] * _HASH_PRIMES[0] ^ bits[:, 1] * _HASH_PRIMES[1] ^ bits[:, 2] * _HASH_PRIMES[2]
+    hashed = _row_hashes(canon)
     ordered = np.sort(hashed)
     shared = np.unique(ordered[1:][ordered[1:] == ordered[:-1]])
     representative = np.arange(n)
