@@ -58,11 +58,22 @@ def commit() -> str:
         return "unknown"
 
 
+def positive(text: str) -> int:
+    """argparse type: an integer ≥ 1 (a one-line usage error otherwise)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be ≥ 1, got {value}")
+    return value
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--map", type=int, default=512, help="height map resolution (square)")
-    ap.add_argument("--subdivision", type=int, default=2, help="micro-mesh vertices per texel")
-    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--map", type=positive, default=512, help="height map resolution (square)")
+    ap.add_argument("--subdivision", type=positive, default=2, help="micro-mesh vertices per texel")
+    ap.add_argument("--repeat", type=positive, default=2)
     args = ap.parse_args()
     base = procedural.uv_sphere(1.0, 32, 64)
     height = height_map(args.map)

@@ -84,3 +84,22 @@ def test_bad_input():
         horizon_map(np.zeros((4, 4)), 0.0, device="cpu")
     with pytest.raises(InputError):
         horizon_map(np.full((4, 4), np.nan), 1.0, device="cpu")
+
+
+@pytest.mark.parametrize("n_rows", [0, 1, 7, 1000])
+def test_cpu_row_chunks_cover_every_row_once(n_rows):
+    """`_warp.launch_in_row_chunks`, shared by the horizon map and the renderer on the CPU."""
+    import threading
+
+    import warp as wp
+
+    from warpbump._warp import launch_in_row_chunks
+
+    seen, lock = [], threading.Lock()
+
+    def launch(row0, rows):
+        with lock:
+            seen.extend(range(row0, row0 + rows))
+
+    launch_in_row_chunks(wp.get_device("cpu"), n_rows, launch)
+    assert sorted(seen) == list(range(n_rows))

@@ -8,13 +8,10 @@ rule is in `warpbump.kernels.horizon`.
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
 import warp as wp
 
-from ._warp import resolve_device
+from ._warp import launch_in_row_chunks, resolve_device
 from .kernels.horizon import horizon_kernel
 from .types import BorderMode, InputError
 
@@ -65,13 +62,5 @@ def horizon_map(
         dim = (n_rows, cols, directions)
         wp.launch(horizon_kernel, dim=dim, inputs=[*inputs, row0], outputs=[out], device=dev)
 
-    if dev.is_cuda:
-        launch(0, rows)
-    else:
-        # Warp runs a CPU launch on one thread but releases the GIL: row chunks on a pool keep
-        # every core busy (disjoint rows, so the result does not depend on the split)
-        workers = os.cpu_count() or 1
-        chunk = max(1, -(-rows // (4 * workers)))
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            list(pool.map(lambda r: launch(r, min(chunk, rows - r)), range(0, rows, chunk)))
+    launch_in_row_chunks(dev, rows, launch)
     return out.numpy()

@@ -105,7 +105,8 @@ class Mesh:
         """Axis-aligned bounds (min (3,), max (3,)) of the referenced vertices, object space."""
         used = np.zeros(len(self.positions), dtype=bool)
         used[self.faces.reshape(-1)] = True  # a mask, not np.unique: no sort of every corner
-        return self.positions[used].min(axis=0), self.positions[used].max(axis=0)
+        referenced = self.positions[used]
+        return referenced.min(axis=0), referenced.max(axis=0)
 
     def diagonal(self) -> float:
         """Length of the bounding-box diagonal, in mesh units."""

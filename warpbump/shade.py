@@ -13,9 +13,7 @@ from __future__ import annotations
 
 import enum
 import math
-import os
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -373,25 +371,11 @@ class Renderer:
             )
         wp.load_module(shade_kernels, device=dev)  # compile outside the timing
         start = time.perf_counter()
-        if dev.is_cuda:
-            wp.launch(kernel, dim=shape, inputs=[*inputs, 0], outputs=out, device=dev)
-        else:
-            # Warp runs a CPU launch on one thread but releases the GIL: render row chunks on a
-            # pool so every core works (disjoint rows, so the result does not depend on it)
-            workers = os.cpu_count() or 1
-            rows = max(1, -(-camera.height // (4 * workers)))
 
-            def launch(row0: int) -> None:
-                wp.launch(
-                    kernel,
-                    dim=(min(rows, camera.height - row0), camera.width),
-                    inputs=[*inputs, row0],
-                    outputs=out,
-                    device=dev,
-                )
+        def launch(row0: int, rows: int) -> None:  # rows row0 … row0 + rows − 1 of the image
+            wp.launch(kernel, dim=(rows, camera.width), inputs=[*inputs, row0], outputs=out, device=dev)
 
-            with ThreadPoolExecutor(max_workers=workers) as pool:
-                list(pool.map(launch, range(0, camera.height, rows)))
+        _warp.launch_in_row_chunks(dev, camera.height, launch)
         wp.synchronize_device(dev)
         elapsed = time.perf_counter() - start
         color, depth, normal, uv, shadow = (a.numpy() for a in out)
