@@ -715,6 +715,23 @@ def test_cpu_fused_search_in_chunks_on_threads(rng, monkeypatch):
             check_self_intersections(soup, device="cpu", threads=bad)
 
 
+def test_merging_thread_pairs_skips_threads_that_found_none():
+    """A pool thread that found no pair contributes nothing: Warp's `wp.copy(count=0)` would
+    copy its whole buffer (and fail past the first thread's pairs)."""
+    import warp as wp
+
+    def buffer(rows, tested):
+        pairs = wp.array(np.array(rows + [(9, 9)] * (8 - len(rows)), np.int32), dtype=wp.vec2i, device="cpu")
+        return pairs, wp.array(np.array([len(rows), tested], np.int64), device="cpu")
+
+    pairs = wp.zeros(8, dtype=wp.vec2i, device="cpu")
+    counters = wp.zeros(2, dtype=wp.int64, device="cpu")
+    buffers = [buffer([(1, 2), (3, 4)], 5), buffer([], 7), buffer([(5, 6)], 1)]
+    intersect.merge_thread_pairs(buffers, pairs, counters)
+    assert counters.numpy().tolist() == [3, 13]
+    assert pairs.numpy()[:3].tolist() == [[1, 2], [3, 4], [5, 6]]
+
+
 def test_timings_phases(device):
     report = check_self_intersections(spike(True), reference=spike(False), device=device)
     assert set(report.timings) == {"upload", "prepare", "bvh", "pairs", "host", "reruns"}

@@ -398,10 +398,19 @@ def _find_pairs_fused(bvh, points, bounds, faces, flags, pairs, counters, worker
 
     with ThreadPoolExecutor(max_workers=workers) as pool:
         list(pool.map(search, range(0, n_faces, CPU_CHUNK_FACES)))
+    merge_thread_pairs(buffers, pairs, counters)
+
+
+def merge_thread_pairs(buffers, pairs, counters) -> None:
+    """Concatenate the pool threads' (pairs, counters) `buffers` into `pairs` while they fit,
+    and write the summed (pairs found, candidates tested) into `counters`."""
+    import warp as wp
+
     n_pairs = n_candidates = 0
     for thread_pairs, thread_counters in buffers:
         found, tested = (int(v) for v in thread_counters.numpy())
-        if n_pairs + found <= len(pairs):
+        # count=0 means "the whole array" to wp.copy: a thread that found nothing copies nothing
+        if 0 < found and n_pairs + found <= len(pairs):
             wp.copy(pairs, thread_pairs, dest_offset=n_pairs, count=found)
         n_pairs += found
         n_candidates += tested
