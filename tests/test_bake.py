@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from subjects import mirrored_sphere, rectangle
 
 from warpbump import atlas, procedural
 from warpbump.bake import BakeConfig, bake
@@ -161,6 +162,106 @@ def test_mirrored_uvs_bake_without_seam(device):
     assert angle_deg(decoded, truth).max() < 0.5
     jump = angle_deg(decoded[:, 1], decoded[:, 2])  # -0.005 vs +0.005: the same texel, mirrored
     assert jump.max() < 1.0
+
+
+def test_every_texel_of_a_mirrored_non_square_atlas_decodes_to_the_high_normal(device):
+    """A curved low mesh with a seam and a mirrored chart, a non-square map and unequal search
+    distances: every texel inside a face, mirrored or not, decodes (NumPy float64, the low mesh's
+    per-pixel MikkTSpace frame with its sign) to the analytic normal of the high surface at the
+    hit, and the object-space map is that normal itself."""
+    low = mirrored_sphere(16, 32)
+    high, normal = bumpy_sphere(96, 192)
+    high = high.replace(positions=high.positions * 1.05)  # 0.018–0.095 outside the low faces
+    width, height = 96, 40
+    config = BakeConfig(size=width, height=height, samples=1, front=0.12, rear=0.01, device=device)
+    maps = bake(high, low, config)
+    assert maps.normal_tangent.shape == (height, width, 3) and maps.miss.sum() == 0
+    texels = atlas.rasterize_texels(low, width, height, device=device)
+    decoded, pos, ray_n, ok = decode_tangent_space(low, texels, maps.normal_tangent.astype(np.float64))
+    hit = pos + maps.height[..., None].astype(np.float64) * ray_n
+    truth = normal(hit)
+    inside = ok & (texels.mask == 1)
+    mirrored = inside & (compute_tangents(low)[np.maximum(texels.face[..., 0], 0), 0, 3] < 0)
+    assert 0.4 < mirrored.sum() / inside.sum() < 0.6
+    for name, got in (("tangent space", decoded), ("object space", maps.normal_object)):
+        err = angle_deg(got, truth)
+        for part, sel in (("mirrored", mirrored), ("unmirrored", inside & ~mirrored)):
+            e = err[sel]
+            assert e.mean() < 0.25 and np.percentile(e, 99) < 1.5, (name, part, e.mean(), e.max())
+    # the heights are the distances to the scaled sphere along the ray (within its bumps)
+    assert (maps.height[inside] > 0.0).all() and maps.height[inside].max() < 0.1
+
+
+def test_front_and_rear_distances_are_not_interchangeable(device):
+    """High sheets 0.03 above and 0.045 below a tilted low plane: front 0.05 / rear 0.02 finds
+    only the upper one, front 0.02 / rear 0.05 only the lower one, and 0.02 / 0.02 neither —
+    a missed texel keeps the low surface's own normal (object space) and the flat tangent normal."""
+    tilt = np.array([[0.8, 0.0, 0.6], [0.0, 1.0, 0.0], [-0.6, 0.0, 0.8]])
+    sheet = procedural.plane(1.4, 2)
+    up, down = (sheet.replace(positions=sheet.positions + [0, 0, dz]) for dz in (0.03, -0.045))
+    two = Mesh(
+        np.concatenate([up.positions, down.positions]) @ tilt.T,
+        np.concatenate([up.faces, down.faces + up.n_vertices]),
+        None,
+        np.concatenate([up.corner_normals, down.corner_normals]) @ tilt.T,
+    )
+    low = procedural.plane(1.0, 1)
+    low = low.replace(positions=low.positions @ tilt.T, corner_normals=low.corner_normals @ tilt.T)
+    cfg = dict(size=16, height=12, device=device, padding=0)
+    ahead = bake(two, low, BakeConfig(front=0.05, rear=0.02, **cfg))
+    behind = bake(two, low, BakeConfig(front=0.02, rear=0.05, **cfg))
+    neither = bake(two, low, BakeConfig(front=0.02, rear=0.02, **cfg))
+    assert ahead.miss.sum() == 0 and np.allclose(ahead.height, 0.03, atol=1e-5)
+    assert behind.miss.sum() == 0 and np.allclose(behind.height, -0.045, atol=1e-5)
+    assert ahead.info["settings"]["front"] == 0.05 and ahead.info["settings"]["rear"] == 0.02
+    assert ahead.info["search"] == {"front": 0.05, "rear": 0.02}
+    assert neither.miss.all() and neither.info["miss_percent"] == 100.0
+    np.testing.assert_allclose(
+        neither.normal_object.reshape(-1, 3), np.tile(tilt[:, 2], (16 * 12, 1)), atol=1e-6
+    )
+    np.testing.assert_allclose(
+        neither.normal_tangent.reshape(-1, 3), np.tile([0.0, 0, 1], (16 * 12, 1)), atol=1e-6
+    )
+    assert (neither.height == 0).all()
+
+
+def test_default_distances_are_derived_per_side_and_recorded(device):
+    """An unset distance is 2 % of the low mesh's bounding-box diagonal; the other keeps its
+    value, and the sidecar's settings record both as used."""
+    high, _ = height_field_grid(8, amp=0.0)
+    low = rectangle(1.0, 0.5)
+    diagonal = np.sqrt(1.0 + 0.25)
+    maps = bake(high, low, BakeConfig(size=8, front=0.07, device=device))
+    assert maps.info["settings"]["front"] == 0.07
+    assert maps.info["settings"]["rear"] == pytest.approx(0.02 * diagonal, rel=1e-12)
+    maps = bake(high, low, BakeConfig(size=8, rear=0.07, device=device))
+    assert maps.info["settings"]["front"] == pytest.approx(0.02 * diagonal, rel=1e-12)
+    assert maps.info["settings"]["rear"] == 0.07
+
+
+def test_non_square_map_of_a_rectangle_matches_the_analytic_surface(device):
+    """A 2 × 1 rectangle baked at 64 × 32 (square texels of 1/32 mesh units): normals and heights
+    at the texel centres of every row and column, and the horizon map is the horizon of the baked
+    height field at that texel size."""
+    from warpbump.horizon import horizon_map
+
+    high, normal = height_field_grid(160, amp=0.02, k=1.0, size=2.0)
+    low = rectangle(2.0, 1.0)
+    maps = bake(
+        high, low, BakeConfig(size=64, height=32, maps=("normal_tangent", "height", "horizon"), device=device)
+    )
+    assert maps.normal_tangent.shape == (32, 64, 3) and maps.horizon.shape == (32, 64, 8)
+    uv = atlas.sample_grid_uvs(64, 32)[..., 0, :]
+    x, y = 2.0 * uv[..., 0] - 1.0, uv[..., 1] - 0.5
+    keep = interior(maps.coverage > 0)
+    err = angle_deg(maps.normal_tangent, normal(x, y))[keep]
+    assert err.mean() < 0.1 and np.percentile(err, 95) < 0.3, (err.mean(), np.percentile(err, 95))
+    z = 0.02 * np.sin(np.pi * x) * np.cos(np.pi * y)
+    assert np.abs(maps.height - z)[keep].max() < 2e-4
+    expected = horizon_map(
+        maps.height, 1.0 / 32, directions=8, max_distance=32, border="clamp", device=device
+    )
+    np.testing.assert_allclose(maps.horizon, expected, atol=1e-4)
 
 
 def test_supersampling_averages_decoded_normals(device):

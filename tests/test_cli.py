@@ -120,6 +120,114 @@ def test_bake_writes_every_map(capsys, tmp_path, meshes):
     assert h.shape == (32, 32) and np.abs(h).max() <= 0.0101
 
 
+@pytest.fixture(scope="module")
+def mirrored_pair(tmp_path_factory):
+    """A bumpy sphere (PLY, analytic normals) 1.05× outside a low UV sphere with a mirrored chart
+    (OBJ), and the API bake of the loaded files with the settings of `ROUND_TRIP_ARGS`."""
+    from subjects import mirrored_sphere
+
+    from warpbump.bake import BakeConfig, bake
+    from warpbump.io.meshes import load_mesh
+
+    d = tmp_path_factory.mktemp("pair")
+    high = procedural.bumpy_sphere(48, 96)
+    low_path = save_mesh(mirrored_sphere(12, 24), d / "low.obj")
+    high_path = save_mesh(high.replace(positions=high.positions * 1.05), d / "high.ply")
+    config = BakeConfig(size=40, height=24, samples=2, front=0.12, rear=0.01, padding=3, device="cpu")
+    maps = bake(load_mesh(high_path), load_mesh(low_path), config)
+    return {"low": low_path, "high": high_path, "maps": maps}
+
+
+ROUND_TRIP_ARGS = ["--size", 40, "--height-px", 24, "--samples", 2, "--front", 0.12, "--rear", 0.01]
+
+
+def quantise(x: np.ndarray, bits: int) -> np.ndarray:
+    """CONVENTIONS.md's quantisation: floor(clip(x, 0, 1)·(2ᵇ − 1) + 0.5 + 1/64), in float64."""
+    return np.floor(np.clip(np.asarray(x, np.float64), 0, 1) * (2**bits - 1) + 0.5 + 1 / 64)
+
+
+@pytest.mark.parametrize("bits", [8, 16])
+@pytest.mark.parametrize("green", ["gl", "dx"])
+def test_bake_files_read_back_as_the_in_memory_bake(capsys, tmp_path, mirrored_pair, green, bits):
+    """CLI bake → files → load_maps → shade, against the API bake of the same inputs: the PNGs
+    hold exactly CONVENTIONS.md's encoding (green flipped for DX in the tangent map only), the
+    sidecar records every setting, both height files give the EXR's heights, and the maps
+    read back shade like the in-memory ones."""
+    from warpbump.io.maps import load_maps
+    from warpbump.io.meshes import load_mesh
+    from warpbump.shade import Camera, Light, Renderer, ShadeConfig, SurfaceMaps
+
+    mem = mirrored_pair["maps"]
+    out = tmp_path / "maps"
+    argv = ["bake", "--high", mirrored_pair["high"], "--low", mirrored_pair["low"], "--out", out]
+    code, _, err = run(
+        capsys, *argv, *ROUND_TRIP_ARGS, "--padding", 3, "--green", green, "--bit-depth", bits, "--quiet"
+    )
+    assert code == 0 and "warning" not in err
+    # the files, sample by sample
+    tangent, t_info = read_image_raw(out / "normal_tangent.png")
+    obj, o_info = read_image_raw(out / "normal_object.png")
+    assert t_info["bit_depth"] == o_info["bit_depth"] == bits and tangent.shape == (24, 40, 3)
+    expected = quantise(mem.normal_tangent * 0.5 + 0.5, bits)
+    if green == "dx":
+        expected[..., 1] = quantise(0.5 - mem.normal_tangent[..., 1] * 0.5, bits)
+    assert np.abs(tangent.astype(np.float64) - expected).max() <= 1  # float32 rounding of n/2 + 1/2
+    assert (tangent.astype(np.float64) == expected).mean() > 0.99
+    assert np.abs(obj.astype(np.float64) - quantise(mem.normal_object * 0.5 + 0.5, bits)).max() <= 1
+    np.testing.assert_array_equal(read_image(out / "height.exr"), mem.height)
+    assert (read_image_raw(out / "coverage.png")[0] == np.choose(mem.coverage, [0, 255, 128])).all()
+    assert (read_image_raw(out / "miss.png")[0] == mem.miss * 255).all()
+    # the sidecar: every setting as given or derived, and the files it lists
+    info = json.loads((out / "bake.json").read_text())
+    assert info["green"] == green and info["settings"]["green"] == green
+    settings = info["settings"]
+    for key, value in {
+        "size": 40, "height": 24, "samples": 2, "front": 0.12, "rear": 0.01, "policy": "nearest",
+        "padding": 3, "maps": ["normal_tangent", "normal_object", "height", "coverage", "miss"],
+        "cage": False, "ignore_backfaces": False, "closest_if_miss": False, "high_normals": "auto",
+        "tangent_basis": "mikktspace", "auto_uv": False,
+    }.items():  # fmt: skip
+        assert settings[key] == value, key
+    assert info["width"] == 40 and info["height"] == 24 and info["samples_per_texel"] == 4
+    assert info["low"]["triangles"] == load_mesh(mirrored_pair["low"]).n_faces
+    assert sorted(info["files"]) == sorted(p.name for p in out.iterdir())
+    h = info["height_normalized"]
+    assert [h["min"], h["max"]] == info["height_range"] and h["scale"] == pytest.approx(h["max"] - h["min"])
+    h01 = read_image(out / h["file"])
+    covered = mem.coverage > 0
+    step = h["scale"] / 65535
+    np.testing.assert_allclose((h["scale"] * (h01 - h["mid_level"]))[covered], mem.height[covered], atol=step)
+    # read back: decoded normals within the quantisation, heights exact
+    back = load_maps(out)
+    ref = SurfaceMaps.from_mapset(mem)
+    tol = {8: 0.5, 16: 0.005}[bits]  # degrees: half a step of 2/255 or 2/65535 in each channel
+    assert angle_deg(back.normal_tangent, ref.normal_tangent).max() < tol
+    assert angle_deg(back.normal_object, ref.normal_object).max() < tol
+    np.testing.assert_array_equal(back.height, ref.height)
+    assert (back.scale, back.mid_level, back.wrap) == (ref.scale, ref.mid_level, ref.wrap)
+    # the normalised PNG with the sidecar's range instead of the EXR: the same heights
+    (out / "height.exr").unlink()
+    info["files"].remove("height.exr")
+    (out / "bake.json").write_text(json.dumps(info))
+    png = load_maps(out)
+    np.testing.assert_allclose(png.scale * (png.height - png.mid_level), mem.height, atol=step)
+    # shading with the maps read back is shading with the bake's own
+    low = load_mesh(mirrored_pair["low"])
+    cam = Camera(position=(0.4, -2.2, 1.2), target=(0, 0, 0), fov=40, width=48, height=36)
+    lights = [Light(direction=(0.6, -0.5, 0.6))]
+    cfg = ShadeConfig(mode="normal", device="cpu")
+    a = Renderer(low, back, device="cpu").render(cam, lights, cfg)
+    b = Renderer(low, ref, device="cpu").render(cam, lights, cfg)
+    hit = np.isfinite(b.depth)
+    assert hit.mean() > 0.3
+    assert angle_deg(a.normal[hit], b.normal[hit]).max() < 2 * tol + 0.01
+
+
+def angle_deg(a, b):
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    return np.degrees(np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.einsum("...i,...i", a, b)))
+
+
 @pytest.mark.parametrize(
     ("argv", "needles"),
     [
@@ -230,6 +338,7 @@ def test_console_script_has_no_traceback(tmp_path, module):
     assert proc.stdout == ""
 
 
+@pytest.mark.no_cuda  # allowed to skip on a CUDA machine (tests/conftest.py)
 @pytest.mark.skipif(wp.is_cuda_available(), reason="checks the message of a machine without CUDA")
 def test_cuda_on_a_machine_without_it_is_one_line(tmp_path):
     """Warp's CUDA probe prints driver errors on fd 2 of a CPU-only machine: not reached."""

@@ -134,3 +134,78 @@ def test_maps_directory_baked_for_another_mesh_is_warned(tmp_path):
         progress=said.append,
     )
     assert any(m.startswith("warning:") and "8 triangles" in m for m in said), said
+
+
+def test_scene_renders_what_the_api_renders_from_an_in_memory_bake(tmp_path):
+    """The scene runner (bake → files → read back → render → PNG) against the same bake and
+    render through the API with no files in between (`SurfaceMaps.from_mapset`): the written
+    renders are the API's pixels, to the 16-bit maps' quantisation and 8-bit sRGB rounding."""
+    import dataclasses
+
+    from warpbump.bake import BakeConfig, bake
+    from warpbump.encoding import linear_to_srgb
+    from warpbump.render_scene import build_mesh
+    from warpbump.shade import Camera, Light, Renderer, ShadeConfig, SurfaceMaps
+
+    scene = load_scene("scenes/showcase.toml")
+    modes = ("normal", "bump", "pom")
+    run_scene(scene, RunOptions(out_dir=tmp_path, size=(64, 48), samples=1, bake_size=64, modes=modes))
+    meshes = {name: build_mesh(spec) for name, spec in scene.meshes.items()}
+    config = BakeConfig(**{**scene.bake.config_kwargs(), "size": 64, "height": None, "device": "cpu"})
+    maps = bake(meshes[scene.bake.high], meshes[scene.bake.low], config)
+    renderer = Renderer(meshes[scene.render.mesh], SurfaceMaps.from_mapset(maps), device="cpu")
+    output = dataclasses.replace(scene.output, width=64, height=48, samples=1)
+    camera = Camera(**scene.cameras[0].camera_kwargs(output)[0])
+    lights = [Light(**spec.light_kwargs()) for spec in scene.lights]
+    for mode in modes:
+        kwargs = {
+            **scene.render.shade_kwargs(mode, scene.material),
+            "mode": ShadingMode(mode),
+            "device": "cpu",
+        }
+        api = renderer.render(camera, lights, ShadeConfig(**kwargs))
+        expected = np.floor(np.clip(linear_to_srgb(api.color), 0, 1) * 255 + 0.5)
+        written = read_image(tmp_path / "renders" / f"{scene.cameras[0].name}_{mode}.png") * 255
+        diff = np.abs(written - expected)
+        assert np.isfinite(api.depth).mean() > 0.3
+        assert diff.mean() < 0.2 and (diff <= 2).mean() > 0.995, (mode, diff.mean(), diff.max())
+
+
+def test_every_bake_setting_and_the_size_override_invalidate_the_cached_maps(tmp_path):
+    """The scene's map cache key changes with each `[bake]` field, the --bake-size override and
+    the meshes' parameters; a rerun with another --bake-size bakes again at that size."""
+    import dataclasses
+
+    from warpbump.render_scene import _bake_key
+    from warpbump.scene import BakeSpec, MeshSpec
+
+    scene = load_scene("scenes/showcase.toml")
+    base = _bake_key(scene, RunOptions())
+    other = {bool: lambda v: not v, int: lambda v: v + 1, float: lambda v: v * 1.5}
+    changed = {
+        "high": "low", "low": "high", "cage": "low", "height": 7, "front": 0.5, "rear": 0.5,
+        "policy": "outermost", "high_normals": "face", "maps": ("height",), "padding": 2,
+        "green": "dx", "tangent_basis": "averaged_tbn", "device": "cuda:0", "chunk_rows": 8,
+        "threads": 1, "bvh_constructor": "median", "bvh_leaf_size": 4,
+    }  # fmt: skip
+    for f in dataclasses.fields(BakeSpec):
+        value = getattr(scene.bake, f.name)
+        new = changed[f.name] if f.name in changed else other[type(value)](value)
+        modified = dataclasses.replace(scene, bake=dataclasses.replace(scene.bake, **{f.name: new}))
+        assert _bake_key(modified, RunOptions()) != base, f.name
+    assert _bake_key(scene, RunOptions(bake_size=64)) != base
+    assert _bake_key(scene, RunOptions(bake_size=64)) != _bake_key(scene, RunOptions(bake_size=96))
+    low = scene.meshes["low"]
+    params = {**dict(low.params), "rings": 33}
+    meshes = {**scene.meshes, "low": dataclasses.replace(low, params=tuple(params.items()))}
+    assert (
+        isinstance(low, MeshSpec)
+        and _bake_key(dataclasses.replace(scene, meshes=meshes), RunOptions()) != base
+    )
+    # end to end: the override reaches the cache
+    options = RunOptions(out_dir=tmp_path, size=(32, 24), samples=1, bake_size=32, modes=("normal",))
+    assert run_scene(scene, options)["maps"]["source"] == "bake"
+    bigger = run_scene(scene, dataclasses.replace(options, bake_size=48))
+    assert bigger["maps"]["source"] == "bake"
+    assert read_image(tmp_path / "maps" / "normal_tangent.png").shape == (48, 48, 3)
+    assert run_scene(scene, dataclasses.replace(options, bake_size=48))["maps"]["source"] == "bake (reused)"

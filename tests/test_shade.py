@@ -1,16 +1,16 @@
-"""The renderer against analytic truths, its own ground truth, and stored goldens.
+"""The renderer against analytic truths and its own ground truth.
 
 Per-mode NumPy float64 oracles of the whole pipeline are in test_shade_oracle.py; here: exact
 equalities between modes, an analytic ramp, convergence, the error ordering of the modes against
-the ray-traced displaced micro-mesh, horizon shadows, and golden images.
+the ray-traced displaced micro-mesh, horizon shadows. (The brick scene that stored golden images
+once showed is now one of the oracle's scenes: renders are checked against the oracle, never
+against their own earlier output.)
 """
 
 from __future__ import annotations
 
 import dataclasses
 import itertools
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,7 +21,6 @@ from warpbump.report import compare, mode_errors
 from warpbump.shade import Camera, Light, Renderer, ShadeConfig, ShadingMode, SurfaceMaps
 from warpbump.types import InputError
 
-GOLDEN = Path(__file__).parent / "golden"
 PLANE = procedural.plane(2.0, 1)
 LIGHTS = [Light(direction=(0.5, -0.6, 0.7))]
 
@@ -223,38 +222,6 @@ def test_bad_configurations():
         r.render(camera_at(45), LIGHTS, ShadeConfig(steps_min=10, steps_max=5))
     with pytest.raises(InputError, match="NaN"):
         Renderer(PLANE, SurfaceMaps(np.full((4, 4), np.nan, np.float32), 0.1), device="cpu")
-
-
-# ---------------------------------------------------------------------------------- goldens
-GOLDEN_MODES = [
-    "normal",
-    "bump",
-    "horizon",
-    "parallax",
-    "pom",
-    "relief",
-    "displacement_raycast",
-    "ground_truth",
-]
-
-
-@pytest.mark.parametrize("mode", GOLDEN_MODES)
-def test_goldens(bricks, mode):
-    """The brick test scene at 40°, stored as .npy (tolerance 2e-3 per channel, which covers
-    float contraction differences between compilers) with a PNG preview next to it.
-    Regenerate with WARPBUMP_REGEN_GOLDEN=1 after an intended change, and look at the PNGs."""
-    from warpbump.encoding import linear_to_srgb
-    from warpbump.io.images import write_image
-
-    img = bricks.render(camera_at(40, 96, 72), LIGHTS, ShadeConfig(mode=mode))
-    path = GOLDEN / f"bricks_{mode}.npy"
-    if os.environ.get("WARPBUMP_REGEN_GOLDEN") == "1":
-        GOLDEN.mkdir(exist_ok=True)
-        np.save(path, img.color.astype(np.float32))
-        write_image(path.with_suffix(".png"), linear_to_srgb(img.color), bit_depth=8)
-    golden = np.load(path)
-    diff = np.abs(img.color - golden)
-    assert (diff > 2e-3).mean() < 0.002, f"{(diff > 2e-3).mean():.4%} of values differ (max {diff.max():.3g})"
 
 
 def test_ground_truth_micro_mesh_resolution_converges(bricks):

@@ -40,7 +40,7 @@ import numpy as np
 import pytest
 
 from warpbump import procedural
-from warpbump.heightfield import normals_from_height
+from warpbump.heightfield import demo_height_field, normals_from_height
 from warpbump.mesh import Mesh
 from warpbump.microsurface import bilinear, displaced_micro_mesh
 from warpbump.shade import (
@@ -72,6 +72,8 @@ T_TIE = 1e-6  # world units along a ray
 
 MODE = ShadingMode
 SIZE = 24  # height-field texels per side
+BRICKS = 32  # texels per side of the brick scene's height field
+STRIP_ROWS, STRIP_COLS = 16, 32  # the mirrored strip's non-square maps
 MICRO_SUBDIVISION = 1  # ground-truth micro-mesh: one vertex per texel corner (2 × 24² triangles)
 
 
@@ -109,6 +111,19 @@ def bent_plane() -> Mesh:
     return Mesh(pos, m.faces, m.corner_uvs, None, name="bent")
 
 
+def mirrored_strip() -> Mesh:
+    """A curved 2 × 1 strip whose right half (x > 0) is a mirrored UV chart of its own (u' = 1.5 − u:
+    negative UV area, MikkTSpace sign w = −1), so a seam runs along x = 0 where the charts meet;
+    smooth (angle-weighted) normals, continuous across the seam."""
+    m = procedural.plane(2.0, 4)
+    pos = m.positions * [1.0, 0.5, 1.0]
+    pos[:, 2] = 0.12 * pos[:, 0] ** 2 + 0.2 * pos[:, 1] ** 2 - 0.05 * pos[:, 0] * pos[:, 1]
+    uv = m.corner_uvs.copy()
+    right = m.corner_positions()[:, :, 0].mean(axis=1) > 0
+    uv[right, :, 0] = 1.5 - uv[right, :, 0]
+    return Mesh(pos, m.faces, uv, None, name="mirrored_strip")
+
+
 @dataclass(eq=False)
 class Scene:
     mesh: Mesh
@@ -119,7 +134,8 @@ class Scene:
 def scene(name: str) -> Scene:
     """The two test scenes. `plane`: procedural.plane(2, 1) (two triangles), h raised and carved
     (mid_level 0.5), with an object-space normal map; `bent`: `bent_plane`, h carved in
-    (mid_level 1). Both: a 24×24 tiling height field and a smooth 16×20 albedo map."""
+    (mid_level 1). Both: a 24×24 tiling height field and a smooth 16×20 albedo map. `mirror`:
+    `mirrored_strip` with non-square 16×32 maps (height raised and carved, an object-space map)."""
     h = smooth_height(SIZE, SIZE, seed=3).astype(np.float32)
     rng = np.random.default_rng(7)
     albedo = (0.25 + 0.6 * bilinear(rng.random((4, 5, 3)), _texel_uvs(16, 20), True)).astype(np.float32)
@@ -133,6 +149,22 @@ def scene(name: str) -> Scene:
     if name == "bent":
         maps = SurfaceMaps.from_height(h, 0.15, 2.0 / SIZE, mid_level=1.0, albedo=albedo, device="cpu")
         return Scene(bent_plane(), maps)
+    if name == "bricks":
+        # the brick wall the stored golden images once showed, at BRICKS² texels
+        bricks = demo_height_field(BRICKS)
+        maps = SurfaceMaps.from_height(bricks, 0.08, 2.0 / BRICKS, mid_level=1.0, device="cpu")
+        return Scene(procedural.plane(2.0, 1), maps)
+    if name == "mirror":
+        # a non-square map: STRIP_ROWS × STRIP_COLS square texels of 1/16 mesh units on the 2 × 1 strip
+        wide = smooth_height(STRIP_ROWS, STRIP_COLS, seed=5).astype(np.float32)
+        maps = SurfaceMaps.from_height(
+            wide, 0.12, 1.0 / STRIP_ROWS, mid_level=0.5, albedo=albedo, device="cpu"
+        )
+        other = smooth_height(STRIP_ROWS, STRIP_COLS, seed=13).astype(np.float32) * np.float32(0.1)
+        maps.normal_object = normals_from_height(
+            other, units="world", texel_size=1.0 / STRIP_ROWS, device="cpu"
+        )
+        return Scene(mirrored_strip(), maps)
     raise KeyError(name)
 
 
@@ -150,6 +182,15 @@ ORTHO = Camera(
     width=40,
     height=30,
 )
+# the old goldens' view of the bricks: 40° above the plane, from 3 units
+BRICK_VIEW = Camera(
+    position=(0.0, -3 * math.cos(math.radians(40)), 3 * math.sin(math.radians(40))),
+    target=(0.0, 0.0, 0.0),
+    fov=30.0,
+    width=40,
+    height=30,
+)
+STRIP = Camera(position=(0.15, -0.75, 0.95), target=(0.0, 0.0, 0.05), fov=50.0, width=40, height=30)
 SUN = Light(direction=(0.895, -0.417, 0.156), color=(0.95, 0.9, 0.8))  # 9° elevation: shadows
 LAMP = Light(position=(-1.1, 0.8, 0.9), color=(0.5, 0.6, 0.9))
 LIGHTS = (SUN, LAMP)
@@ -209,6 +250,19 @@ CASES = [
     _case("bent_pom_hard", "bent", mode=MODE.POM, shadows="hard"),
     _case("bent_raycast_constant", "bent", mode=MODE.DISPLACEMENT_RAYCAST, interpolation="constant"),
     _case("bent_ground_truth", "bent", mode=MODE.GROUND_TRUTH),
+    *(
+        _case(f"bricks_{mode.value}", "bricks", BRICK_VIEW, mode=mode)
+        for mode in (MODE.NORMAL, MODE.BUMP, MODE.HORIZON, MODE.PARALLAX, MODE.POM, MODE.RELIEF)
+    ),
+    _case("bricks_displacement_raycast", "bricks", BRICK_VIEW, mode=MODE.DISPLACEMENT_RAYCAST),
+    _case("bricks_ground_truth", "bricks", BRICK_VIEW, mode=MODE.GROUND_TRUTH),
+    _case("mirror_normal", "mirror", STRIP, mode=MODE.NORMAL),
+    _case("mirror_normal_object", "mirror", STRIP, mode=MODE.NORMAL_OBJECT),
+    _case("mirror_bump", "mirror", STRIP, mode=MODE.BUMP),
+    _case("mirror_horizon", "mirror", STRIP, mode=MODE.HORIZON),
+    _case("mirror_pom_hard", "mirror", STRIP, mode=MODE.POM, shadows="hard"),
+    _case("mirror_relief_soft", "mirror", STRIP, mode=MODE.RELIEF, shadows="soft"),
+    _case("mirror_ground_truth", "mirror", STRIP, mode=MODE.GROUND_TRUTH),
 ]
 CASE_BY_NAME = {c.name: c for c in CASES}
 
@@ -997,7 +1051,7 @@ def compare(case: Case, device: str) -> dict:
     }
 
 
-@pytest.mark.parametrize("scene_name", ["plane", "bent"])
+@pytest.mark.parametrize("scene_name", ["plane", "bent", "mirror", "bricks"])
 def test_oracle_inputs_match_renderer_inputs(scene_name):
     """The oracle derives ∂P/∂u, ∂P/∂v and the micro-mesh itself; they must be what the renderer
     uploads (`shade.surface_derivatives`, `Renderer.micro_mesh`)."""

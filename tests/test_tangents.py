@@ -1,60 +1,22 @@
 """Tangent frames: the MikkTSpace port against the C reference, the averaged T/B/N basis against
 analytic gradients, and the Warp frame functions against a NumPy float64 oracle.
 
-The reference is Mikkelsen's ``mikktspace.c`` through the ``mikktspace`` module of the
-``pymikktspace`` package. Those tests skip (with the reason shown) when it is not installed, and
-fail instead when ``WARPBUMP_REQUIRE_REFERENCE=1`` (as CI sets it).
+The reference is Mikkelsen's ``mikktspace.c``, vendored in ``tests/oracles/mikktspace/`` and
+compiled with the system C compiler on first use (``oracles.mikktspace_reference``). Without a C
+compiler the reference tests fail, saying so; they never skip.
 """
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
 import warp as wp
+from oracles.mikktspace_reference import reference_tangents
 
 from warpbump import tangents as tg
 from warpbump.kernels import frames
 from warpbump.mesh import Mesh, weld_positions
 from warpbump.types import InputError, TangentBasis
-
-try:
-    from mikktspace import gen_default as _reference_gen_default
-
-    _REFERENCE_ERROR = ""
-except ImportError as exc:  # depends on the environment; see `require_reference`
-    _reference_gen_default = None
-    _REFERENCE_ERROR = f"{type(exc).__name__}: {exc}"
-
-
-# ============================================================================ the C reference
-def reference_tangents(mesh: Mesh) -> np.ndarray:
-    """(F, 3, 4) float32 tangents from the C reference, fed the mesh fully de-indexed.
-
-    pymikktspace writes its results through the index list it is given, so every corner has to be
-    its own vertex (the header forbids averaging through an existing index list anyway).
-    """
-    pos = np.ascontiguousarray(mesh.corner_positions().reshape(-1), dtype=np.float32)
-    nrm = np.ascontiguousarray(np.asarray(mesh.shading_normals()).reshape(-1), dtype=np.float32)
-    uv = np.ascontiguousarray(mesh.corner_uvs.reshape(-1), dtype=np.float32)
-    out = _reference_gen_default(list(range(3 * mesh.n_faces)), pos, nrm, uv)
-    assert out is not None, "genTangSpaceDefault reported failure"
-    return np.asarray(out, dtype=np.float32).reshape(mesh.n_faces, 3, 4)
-
-
-def require_reference():
-    """The reference function, called at the start of each reference test: skips it (reason shown
-    in the summary) when the module is missing, or fails it under WARPBUMP_REQUIRE_REFERENCE=1."""
-    if _reference_gen_default is None:
-        reason = (
-            "MikkTSpace C reference not importable (package 'pymikktspace', module 'mikktspace'): "
-            f"{_REFERENCE_ERROR}"
-        )
-        if os.environ.get("WARPBUMP_REQUIRE_REFERENCE") == "1":
-            pytest.fail(reason + "; WARPBUMP_REQUIRE_REFERENCE=1 requires it", pytrace=False)
-        pytest.skip(reason)
-    return reference_tangents
 
 
 def sane(tangents: np.ndarray, normals: np.ndarray, tol: float = 1e-4) -> np.ndarray:
@@ -308,12 +270,10 @@ def random_soup(seed: int) -> Mesh:
 
 
 # ===================================================================== MikkTSpace vs reference
-@pytest.mark.reference
 @pytest.mark.parametrize("name", sorted(MESHES))
 def test_mikktspace_matches_reference(name):
-    mikk_reference = require_reference()
     mesh = MESHES[name]()
-    got = compare_with_reference(mesh, mikk_reference(mesh), tg.mikktspace_tangents(mesh))
+    got = compare_with_reference(mesh, reference_tangents(mesh), tg.mikktspace_tangents(mesh))
     assert got["sign_mismatch"] == 0, got
     assert got["max_err"] <= 1e-4, got
     assert got["substituted"] == 0, got  # the reference gives sane frames on all of these
@@ -326,27 +286,23 @@ def test_mikktspace_matches_reference(name):
 SOUP_SEEDS = [3, 70, 162, 195, 513, 715, 1119, *range(0, 60, 4)]
 
 
-@pytest.mark.reference
 @pytest.mark.parametrize("seed", SOUP_SEEDS)
 def test_mikktspace_matches_reference_on_random_soups(seed):
-    mikk_reference = require_reference()
     mesh = random_soup(seed)
-    got = compare_with_reference(mesh, mikk_reference(mesh), tg.mikktspace_tangents(mesh))
+    got = compare_with_reference(mesh, reference_tangents(mesh), tg.mikktspace_tangents(mesh))
     assert got["sign_mismatch"] == 0, got
     assert got["max_err"] <= 1e-4, got
 
 
-@pytest.mark.reference
 def test_unreached_corner_gets_a_perpendicular_but_keeps_the_reference_sign():
     """An isolated triangle with zero UV area is left at the reference's placeholder (1, 0, 0),
     w = −1; with a normal that is not ⟂ x we substitute Gram–Schmidt((1, 0, 0)) and keep w."""
-    mikk_reference = require_reference()
     pos = np.array([[0.0, 0, 0], [0, 1, 0], [0, 0, 1], [0, 1, 1]])
     faces = np.array([[0, 1, 2], [1, 3, 2]])
     uvs = np.array([[[0.3, 0.3]] * 3, [[0, 0], [1, 0], [0, 1]]])
     normals = np.broadcast_to(np.array([1.0, 1.0, 0.0]) / np.sqrt(2), (2, 3, 3))
     mesh = Mesh(pos, faces, uvs, normals)
-    ref, ours = mikk_reference(mesh), tg.mikktspace_tangents(mesh)
+    ref, ours = reference_tangents(mesh), tg.mikktspace_tangents(mesh)
     np.testing.assert_array_equal(ref[0], [[1, 0, 0, -1]] * 3)
     np.testing.assert_array_equal(ours[..., 3], ref[..., 3])
     np.testing.assert_allclose(ours[0, :, :3], [[np.sqrt(0.5), -np.sqrt(0.5), 0]] * 3, atol=1e-6)

@@ -209,6 +209,51 @@ class SurfaceMaps:
         )
         return SurfaceMaps(h, float(scale), float(mid_level), normals, None, horizon, albedo, wrap)
 
+    @staticmethod
+    def from_signed_height(
+        height: np.ndarray,
+        *,
+        normal_tangent: np.ndarray | None = None,
+        normal_object: np.ndarray | None = None,
+        horizon: np.ndarray | None = None,
+        albedo: np.ndarray | None = None,
+        height_range: tuple[float, float] | None = None,
+    ) -> SurfaceMaps:
+        """Maps of a bake: `height` (H, W) signed distances in mesh units (the bake's height map)
+        becomes h ∈ [0, 1] over `height_range` (default: its own min and max), with `scale` =
+        max − min and `mid_level` where the low surface (distance 0) lies; the other maps are
+        taken as they are (normals unit, OpenGL green). Atlas maps do not tile (`wrap` False)."""
+        h = np.asarray(height)
+        lo, hi = (float(h.min()), float(h.max())) if height_range is None else map(float, height_range)
+        scale = hi - lo
+        h01 = (h - lo) / scale if scale > 0 else np.zeros_like(h)
+        mid = -lo / scale if scale > 0 else 0.0
+        return SurfaceMaps(
+            height=h01.astype(np.float32),
+            scale=float(scale),
+            mid_level=float(mid),
+            normal_tangent=normal_tangent,
+            normal_object=normal_object,
+            horizon=horizon,
+            albedo=albedo,
+            wrap=False,
+        )
+
+    @staticmethod
+    def from_mapset(maps, *, albedo: np.ndarray | None = None) -> SurfaceMaps:  # a bake.MapSet
+        """The maps of an in-memory bake (a `warpbump.bake.MapSet` with a height map), as
+        `warpbump.io.maps.load_maps` reads them from its saved directory — without the files'
+        quantisation. `albedo`: (H, W, 3) linear colours or None."""
+        if maps.height is None:
+            raise InputError("shading needs the bake's height map: bake with maps including 'height'")
+        return SurfaceMaps.from_signed_height(
+            maps.height,
+            normal_tangent=maps.normal_tangent,
+            normal_object=maps.normal_object,
+            horizon=maps.horizon,
+            albedo=albedo,
+        )
+
 
 @dataclass(frozen=True)
 class ShadeConfig:

@@ -171,20 +171,17 @@ def _load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None 
     def ours(name: str) -> bool:
         return (d / name).is_file() and (listed is None or name in listed)
 
+    height_range = None  # the height map's own
     if ours("height.exr"):
         h = read_image(d / "height.exr")
         h = h[..., 0] if h.ndim == 3 else h
-        lo, hi = float(h.min()), float(h.max())
     elif ours("height_normalized.png") and "height_normalized" in info:
         h01 = read_image(d / "height_normalized.png")
         meta = info["height_normalized"]
-        lo, hi = float(meta["min"]), float(meta["max"])
+        height_range = lo, hi = float(meta["min"]), float(meta["max"])
         h = lo + (hi - lo) * (h01[..., 0] if h01.ndim == 3 else h01)
     else:
         raise InputError(f"{d} has no height map (height.exr, or height_normalized.png with bake.json)")
-    scale = hi - lo
-    h01 = (h - lo) / scale if scale > 0 else np.zeros_like(h)
-    mid = -lo / scale if scale > 0 else 0.0
 
     def same_size(name: str, image: np.ndarray) -> np.ndarray:
         if image.shape[:2] != h.shape:
@@ -224,13 +221,11 @@ def _load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None 
         color = color[..., None].repeat(3, -1) if color.ndim == 2 else color[..., :3]
         if str(albedo).lower().endswith(".png"):
             color = np.where(color <= 0.04045, color / 12.92, ((color + 0.055) / 1.055) ** 2.4)
-    return SurfaceMaps(
-        height=h01.astype(np.float32),
-        scale=float(scale),
-        mid_level=float(mid),
+    return SurfaceMaps.from_signed_height(
+        h,
         normal_tangent=normals("normal_tangent.png", green),
         normal_object=normals("normal_object.png", "gl"),
         horizon=horizon,
         albedo=None if color is None else color.astype(np.float32),
-        wrap=False,
+        height_range=height_range,
     )
