@@ -294,6 +294,40 @@ def test_horizon_map_from_baked_height(device):
     assert maps.horizon.max() > 0.1  # the bumps do cast horizons
 
 
+def test_partly_missed_texels_average_the_hits_only(device):
+    """A sheet at z = 0.01 ending half a texel into column 4 of an 8-texel bake with 2×2 samples:
+    that column's left samples hit and its right ones miss. Its height is the hits' mean (0.01),
+    it is not a miss, and the miss percentage counts covered texels only."""
+    sheet = procedural.plane(1.0, 4)
+    x = sheet.positions[:, 0]
+    pos = sheet.positions.copy()
+    pos[:, 0] = -0.5 + (x + 0.5) * (0.5 + 0.0625)  # x from -0.5 to 0.0625
+    high = sheet.replace(positions=pos + [0, 0, 0.01])
+    low = procedural.plane(1.0, 1)
+    low = low.replace(corner_uvs=low.corner_uvs * 0.5 + 0.25)  # the chart covers a quarter of the atlas
+    maps = bake(high, low, BakeConfig(size=16, samples=2, front=0.02, rear=0.02, padding=0, device=device))
+    covered = maps.coverage == 1
+    rows = covered.any(axis=1)
+    half = 8  # atlas columns 4 … 11 hold the chart's 8 texels; the sheet ends in the middle of 8
+    assert np.allclose(maps.height[rows, 4 : half + 1], 0.01, atol=1e-6)
+    assert not maps.miss[rows, : half + 1].any() and maps.miss[rows, half + 1 : 12].all()
+    baked = maps.coverage > 0  # inside a face or a chart-border texel (10 × 10 of 16 × 16)
+    assert maps.info["miss_percent"] == pytest.approx(100.0 * maps.miss.sum() / baked.sum())
+    assert maps.info["coverage_percent"] == pytest.approx(100.0 * baked.sum() / 256)
+
+
+def test_closest_point_fallback_heights_keep_their_sign(device):
+    """Texels beyond the edge of a sheet 0.01 above the low plane fall back to the closest point of
+    the sheet: it is above the low surface too, so their height is positive, ≥ 0.01."""
+    high, _ = height_field_grid(20, amp=0.0, size=0.5)
+    high = high.replace(positions=high.positions + [0, 0, 0.01])
+    low = procedural.plane(1.0, 1)
+    fb = bake(high, low, BakeConfig(size=32, closest_if_miss=True, front=0.02, rear=0.02, device=device))
+    assert fb.fallback.any() and (~fb.fallback & (fb.coverage > 0)).any()
+    assert (fb.height[fb.fallback] > 0.0099).all()
+    assert np.allclose(fb.height[~fb.fallback & (fb.coverage == 1)], 0.01, atol=1e-6)
+
+
 # ------------------------------------------------------------------------------ robustness
 def test_no_holes_on_vertex_aligned_rays(device):
     """Texel centres landing exactly on vertices and edges of the high mesh (the BVH traversal's

@@ -499,3 +499,31 @@ def test_unwritable_bake_output_fails_before_baking(capsys, monkeypatch, tmp_pat
     code, _, err = run(capsys, *bake, tmp_path / "new" / "maps")
     assert_one_line_error(code, err, "read-only")
     assert not (tmp_path / "new").exists()
+
+
+def test_cli_defaults_are_the_api_defaults(capsys, tmp_path, meshes):
+    """A horizon bake without --horizon-distance records BakeConfig's own default."""
+    from warpbump.bake import BakeConfig
+
+    out = tmp_path / "maps"
+    argv = ["bake", "--high", meshes["high"], "--low", meshes["low"], "--out", out, "--size", 16]
+    code, _, _ = run(capsys, *argv, "--maps", "height", "horizon", "--quiet")
+    assert code == 0
+    settings = json.loads((out / "bake.json").read_text())["settings"]
+    default = BakeConfig()
+    for key in ("horizon_distance", "horizon_directions", "samples", "policy", "high_normals"):
+        assert settings[key] == getattr(default, key), key
+
+
+def test_shade_png_is_the_srgb_encoding_of_the_linear_exr(capsys, tmp_path, meshes):
+    from warpbump.encoding import linear_to_srgb
+
+    maps = tmp_path / "maps"
+    bake = ["bake", "--high", meshes["high"], "--low", meshes["low"], "--out", maps, "--size", 32, "--quiet"]
+    assert run(capsys, *bake)[0] == 0
+    shade = ["shade", meshes["low"], "--maps", maps, "--mode", "pom", "--camera", "0,-1.5,1.2"]
+    assert run(capsys, *shade, "--out", tmp_path / "a.png")[0] == 0
+    assert run(capsys, *shade, "--out", tmp_path / "a.exr")[0] == 0
+    png, linear = read_image(tmp_path / "a.png"), read_image(tmp_path / "a.exr")
+    assert linear.std() > 0.02  # a picture, not a blank
+    np.testing.assert_allclose(png, linear_to_srgb(np.clip(linear, 0, 1)), atol=0.6 / 255 + 2e-3)

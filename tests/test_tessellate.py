@@ -249,6 +249,15 @@ def test_adaptive_single_triangle_patterns():
     assert one.n_faces == 2 and one.n_vertices == 4
     two = tessellate(tri, edge_length=0.99)  # the two long edges: one 1→3 split
     assert two.n_faces == 3 and two.n_vertices == 5 and edge_lengths(two).max() <= 0.99
+    # the quad left beside the cut-off corner is split along its shorter diagonal, (0, 0)–(0.5, 0.15)
+    # (0.522 long) rather than (0.5, 0)–(0, 0.3) (0.583)
+    corners = two.positions[two.faces][:, :, :2]
+    edges = {
+        tuple(sorted((tuple(a), tuple(b))))
+        for f in corners
+        for a, b in zip(f, np.roll(f, 1, axis=0), strict=True)
+    }
+    assert ((0.0, 0.0), (0.5, 0.15)) in edges and ((0.0, 0.3), (0.5, 0.0)) not in edges
 
 
 @pytest.mark.parametrize("name", SUBJECTS)
