@@ -18,7 +18,7 @@ import tomllib
 
 from warpbump import scene as sc
 from warpbump.scene import _Locator, load_scene, scene_reference_markdown, scene_schema
-from warpbump.types import GreenConvention, InputError, TangentBasis
+from warpbump.types import GreenConvention, InputError, ShadingMode, TangentBasis
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ROOT / "scenes"
@@ -82,7 +82,7 @@ def test_showcase_content():
     high, low = s.meshes[s.bake.high], s.meshes[s.bake.low]
     assert (high.source, high.function) == ("bumpy_sphere", "bumpy_sphere")
     assert (low.source, low.function) == ("sphere", "uv_sphere")
-    assert s.render.modes == sc.SHADING_MODES  # modes = "all"
+    assert s.render.modes == tuple(m.value for m in ShadingMode)  # modes = "all"
     assert s.mesh is low
     orbits = [c for c in s.cameras if c.orbit is not None]
     fixed = [c for c in s.cameras if c.orbit is None]
@@ -906,15 +906,6 @@ def test_json_schema_rejects_what_the_validator_rejects(change):
 
 
 # ------------------------------------------------------------------ mirrors of the Warp modules
-
-
-def test_names_match_the_modules_they_mirror():
-    from warpbump import bake, shade
-
-    assert sc.SHADING_MODES == tuple(m.value for m in shade.ShadingMode)
-    assert sc.BAKE_MAPS == bake.MAP_NAMES and sc.DEFAULT_BAKE_MAPS == bake.DEFAULT_MAPS
-    assert sc.BAKE_POLICIES == tuple(bake.POLICIES) and sc.HIGH_NORMAL_SOURCES == bake.HIGH_NORMAL_SOURCES
-    assert set(sc.MODE_MAPS) == set(sc.SHADING_MODES)
 
 
 def test_specs_cover_every_setting_of_the_configs():

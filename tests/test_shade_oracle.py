@@ -40,9 +40,10 @@ import numpy as np
 import pytest
 
 from warpbump import procedural
+from warpbump.displace import bilinear
 from warpbump.heightfield import demo_height_field, normals_from_height
 from warpbump.mesh import Mesh
-from warpbump.microsurface import bilinear, displaced_micro_mesh
+from warpbump.microsurface import displaced_micro_mesh
 from warpbump.shade import (
     Camera,
     Light,

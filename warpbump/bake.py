@@ -38,12 +38,20 @@ from .kernels import bake as bake_kernels
 from .kernels import raster
 from .mesh import Mesh
 from .tangents import compute_tangents
-from .types import GreenConvention, InputError, TangentBasis, check_bvh_options
+from .types import (
+    DEFAULT_MAPS,
+    BakePolicy,
+    BakePolicyId,
+    GreenConvention,
+    HighNormals,
+    InputError,
+    MapName,
+    TangentBasis,
+    check_bvh_options,
+    kernel_id,
+    values,
+)
 
-MAP_NAMES = ("normal_tangent", "normal_object", "height", "coverage", "miss", "horizon")
-DEFAULT_MAPS = ("normal_tangent", "normal_object", "height", "coverage", "miss")
-POLICIES = {"nearest": 0, "outermost": 1}
-HIGH_NORMAL_SOURCES = ("auto", "smooth", "face")
 # (constructor, leaf size) of the high mesh's BVH on CPU / CUDA. On an H100 (BENCHMARKS.md, BVH
 # table) LBVH builds in 5 ms (1M triangles) / 70 ms (10M) against 30-115 ms / 0.36-1.25 s for
 # cuBQL and 0.4-6.4 s for SAH (a host build); cuBQL and SAH trees trace baking rays 15-38 %
@@ -86,7 +94,7 @@ class BakeConfig:
         closest_if_miss: where all rays miss, use the closest point of the high mesh (marked
             in a separate fallback mask).
         high_normals: "auto" (the file's normals, else smooth), "smooth" or "face".
-        maps: which maps to produce (see MAP_NAMES).
+        maps: which maps to produce (`MapName` values).
         padding: dilate maps by this many texels past chart borders; None = the whole image.
         green: normal-map green convention used when encoding.
         tangent_basis: tangent frame of the low mesh (MikkTSpace by default).
@@ -213,7 +221,7 @@ def bake(
     uv_layout = UVRasterizer(low, width, height, config.samples, dev)
     cage_wp = low_arrays["cage"]
     use_cage = int(cage is not None)
-    policy = POLICIES[config.policy]
+    policy = kernel_id(BakePolicyId, BakePolicy(config.policy))
     reject_back = int(config.ignore_backfaces)
 
     fast_path = _one_ray_per_thread(config, cage)
@@ -229,7 +237,7 @@ def bake(
     order = bake_kernels.SampleOrder()
     order.lanes = SAMPLE_LANES
     order.morton = int(SAMPLE_MORTON)
-    sources = normal_sources(low_arrays, high_bvh, high_normals_wp, config.high_normals == "face")
+    sources = normal_sources(low_arrays, high_bvh, high_normals_wp, config.high_normals == HighNormals.FACE)
     images = texel_images(out)
 
     def run_chunk(chunk: tuple[int, int]) -> int:
@@ -381,8 +389,12 @@ def bake(
                 "name": high.name,
                 "triangles": high.n_faces,
                 "normals": "file"
-                if (config.high_normals == "auto" and high.has_normals)
-                else ("face" if config.high_normals == "face" else "smooth"),
+                if (config.high_normals == HighNormals.AUTO and high.has_normals)
+                else (
+                    HighNormals.FACE.value
+                    if config.high_normals == HighNormals.FACE
+                    else HighNormals.SMOOTH.value
+                ),
             },
             "device": str(dev.alias),
             "device_name": dev.name,
@@ -435,15 +447,15 @@ def _search_distances(low: Mesh, config: BakeConfig) -> tuple[float, float]:
 
 def _check_config(config: BakeConfig, cage: Mesh | None, low: Mesh) -> tuple[str, ...]:
     maps = tuple(dict.fromkeys(config.maps))
-    unknown = [m for m in maps if m not in MAP_NAMES]
+    unknown = [m for m in maps if m not in values(MapName)]
     if unknown:
-        raise InputError(f"unknown map {unknown[0]!r}; choose from {', '.join(MAP_NAMES)}")
+        raise InputError(f"unknown map {unknown[0]!r}; choose from {', '.join(values(MapName))}")
     if not maps:
         raise InputError("no maps requested")
-    if config.policy not in POLICIES:
-        raise InputError(f"unknown ray policy {config.policy!r}; choose {' or '.join(POLICIES)}")
-    if config.high_normals not in HIGH_NORMAL_SOURCES:
-        raise InputError(f"high_normals must be one of {', '.join(HIGH_NORMAL_SOURCES)}")
+    if config.policy not in values(BakePolicy):
+        raise InputError(f"unknown ray policy {config.policy!r}; choose {' or '.join(values(BakePolicy))}")
+    if config.high_normals not in values(HighNormals):
+        raise InputError(f"high_normals must be one of {', '.join(values(HighNormals))}")
     if config.padding is not None and config.padding < 0:
         raise InputError(f"padding must be ≥ 0 texels, got {config.padding}")
     check_bvh_options(config.bvh_constructor, config.bvh_leaf_size)
@@ -566,7 +578,7 @@ class _StageTimer:
 def _one_ray_per_thread(config: BakeConfig, cage: Mesh | None) -> bool:
     """The common case — nearest hit along the normal, no cage, no back-face rejection — traces
     one ray per thread (`kernels.bake.trace_rays_kernel`); every other search runs per sample."""
-    return cage is None and config.policy == "nearest" and not config.ignore_backfaces
+    return cage is None and config.policy == BakePolicy.NEAREST and not config.ignore_backfaces
 
 
 def _sample_buffers(texels: int, n_samples: int, per_sample_searches: bool, dev) -> dict[str, wp.array]:

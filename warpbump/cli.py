@@ -870,7 +870,8 @@ class ProgressMeter:
 def cmd_render(args: argparse.Namespace) -> int:
     from . import _warp
     from .render_scene import RunOptions, run_scene
-    from .scene import SHADING_MODES, load_scene
+    from .scene import load_scene
+    from .types import ShadingMode, values
 
     scene = load_scene(args.scene)
     size = _size_arg(args.size) if args.size else None
@@ -881,9 +882,9 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.device:
         _warp.resolve_device(args.device)
     if args.modes:
-        bad = [m for m in args.modes if m not in SHADING_MODES]
+        bad = [m for m in args.modes if m not in values(ShadingMode)]
         if bad:
-            raise InputError(f"unknown mode {bad[0]!r}; modes: {', '.join(SHADING_MODES)}")
+            raise InputError(f"unknown mode {bad[0]!r}; modes: {', '.join(values(ShadingMode))}")
     start = time.perf_counter()
     options = RunOptions(
         out_dir=Path(args.out) if args.out else None,

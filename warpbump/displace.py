@@ -12,7 +12,7 @@ positions merged, `weld_positions`), so every corner of a position moves identic
 * **one value per position**: the map is sampled once per distinct (position, UV) pair — the UV
   copies of a seam vertex — and the copies' samples are *averaged* with equal weight (not per
   corner, so a copy touched by many triangles does not outweigh the other side of the seam);
-* **normal mode**: offset = scale·(h − mid_level)·N, h bilinear (`microsurface.bilinear`, the
+* **normal mode**: offset = scale·(h − mid_level)·N, h bilinear (`bilinear`, the
   project's texel convention; ``wrap`` or clamp at the borders);
 * **vector mode**: the map's three channels are a tangent-space vector, *raw values* (a signed
   float EXR), offset = scale·((r − m)·T + (g − m)·B + (b − m)·N) with m = mid_level (Blender's
@@ -39,7 +39,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from .mesh import Mesh, angle_weighted_corner_terms, unit_vertex_sums, weld_positions
-from .microsurface import bilinear
 from .types import InputError
 
 __all__ = ["MODES", "SMOOTH_NORMAL_COS", "DisplacedMesh", "displace"]
@@ -49,6 +48,27 @@ MODES = ("normal", "vector")
 SMOOTH_NORMAL_COS = 1.0 - 1e-6
 """Two corner normals of the base at one position belong to one smoothing group when their cosine
 is at least this (≈ 0.08°): identical normals up to float32 rounding."""
+
+
+def bilinear(image: np.ndarray, uv: np.ndarray, wrap: bool) -> np.ndarray:
+    """NumPy float64 twin of `kernels.sampling.sample_bilinear`: image (H, W[, C]) at uv (..., 2)."""
+    img = np.asarray(image, dtype=np.float64)
+    rows, cols = img.shape[:2]
+    x = uv[..., 0] * cols - 0.5
+    y = (1.0 - uv[..., 1]) * rows - 0.5
+    x0, y0 = np.floor(x), np.floor(y)
+    tx, ty = x - x0, y - y0
+    x0, y0 = x0.astype(np.int64), y0.astype(np.int64)
+    if wrap:
+        xs, ys = [x0 % cols, (x0 + 1) % cols], [y0 % rows, (y0 + 1) % rows]
+    else:
+        xs = [np.clip(x0, 0, cols - 1), np.clip(x0 + 1, 0, cols - 1)]
+        ys = [np.clip(y0, 0, rows - 1), np.clip(y0 + 1, 0, rows - 1)]
+    if img.ndim == 3:
+        tx, ty = tx[..., None], ty[..., None]
+    top = img[ys[0], xs[0]] * (1 - tx) + img[ys[0], xs[1]] * tx
+    bottom = img[ys[1], xs[0]] * (1 - tx) + img[ys[1], xs[1]] * tx
+    return top * (1 - ty) + bottom * ty
 
 
 @dataclass(eq=False)
@@ -114,7 +134,7 @@ def displace(
             bake measured heights along, which, unlike the tessellation's own vertex normals, does
             not jump at the base's edges.
         device: optional Warp device name, validated only; sampling runs in NumPy float64
-            (`microsurface.bilinear`, the twin of `kernels.sampling.sample_bilinear`).
+            (`bilinear`, the twin of `kernels.sampling.sample_bilinear`).
 
     Raises:
         InputError: no UVs, a map of the wrong shape or with NaN/inf, a non-finite scale or

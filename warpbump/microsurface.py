@@ -4,9 +4,8 @@ This is the geometry every shading trick approximates: the shader's `ground_trut
 traces it with Warp's BVH. The base mesh is tessellated until every edge spans at most
 1/`subdivision` texel of the height map and displaced once per welded position along the base's
 smoothed normal (interpolated over each base face, as the bake measures heights) by
-``scale · (h(uv) − mid_level)`` (h bilinear, the shader's own reconstruction) — crack-free
-across UV seams and chart borders. `bilinear` is the NumPy twin of
-the device sampler, shared by the displacement code and the tests.
+``scale · (h(uv) − mid_level)`` (h bilinear, the shader's own reconstruction, through
+`warpbump.displace.displace`) — crack-free across UV seams and chart borders.
 """
 
 from __future__ import annotations
@@ -15,6 +14,7 @@ import hashlib
 
 import numpy as np
 
+from .displace import displace
 from .mesh import Mesh
 from .tessellate import DEFAULT_MAX_FACES, tessellate
 from .types import InputError
@@ -26,27 +26,6 @@ _TRIAL_COARSENING = 4
 # fitted subdivisions by (base mesh digest, shape, subdivision, max_faces): a scene checks the fit
 # before baking and the renderer again before building, each estimate 0.05–2.5 s
 _FITTED: dict[tuple, int] = {}
-
-
-def bilinear(image: np.ndarray, uv: np.ndarray, wrap: bool) -> np.ndarray:
-    """NumPy float64 twin of `kernels.sampling.sample_bilinear`: image (H, W[, C]) at uv (..., 2)."""
-    img = np.asarray(image, dtype=np.float64)
-    rows, cols = img.shape[:2]
-    x = uv[..., 0] * cols - 0.5
-    y = (1.0 - uv[..., 1]) * rows - 0.5
-    x0, y0 = np.floor(x), np.floor(y)
-    tx, ty = x - x0, y - y0
-    x0, y0 = x0.astype(np.int64), y0.astype(np.int64)
-    if wrap:
-        xs, ys = [x0 % cols, (x0 + 1) % cols], [y0 % rows, (y0 + 1) % rows]
-    else:
-        xs = [np.clip(x0, 0, cols - 1), np.clip(x0 + 1, 0, cols - 1)]
-        ys = [np.clip(y0, 0, rows - 1), np.clip(y0 + 1, 0, rows - 1)]
-    if img.ndim == 3:
-        tx, ty = tx[..., None], ty[..., None]
-    top = img[ys[0], xs[0]] * (1 - tx) + img[ys[0], xs[1]] * tx
-    bottom = img[ys[1], xs[0]] * (1 - tx) + img[ys[1], xs[1]] * tx
-    return top * (1 - ty) + bottom * ty
 
 
 def estimated_micro_faces(
@@ -147,7 +126,6 @@ def displaced_micro_mesh(
     Returns:
         A `Mesh` with the tessellation's corner UVs and its own smooth corner normals.
     """
-    from .displace import displace  # displace imports this module's `bilinear`
 
     h = np.asarray(height, dtype=np.float64)
     if h.ndim != 2:

@@ -51,12 +51,25 @@ except ModuleNotFoundError:  # Python 3.10
         tomllib = None  # type: ignore[assignment]
 
 from .io.meshes import MESH_EXTENSIONS, TRIANGULATIONS
-from .types import BVH_CONSTRUCTORS, GreenConvention, InputError, TangentBasis
+from .types import (
+    BVH_CONSTRUCTORS,
+    DEFAULT_MAPS,
+    MODES,
+    BakePolicy,
+    GreenConvention,
+    HighNormals,
+    InputError,
+    Interpolation,
+    MapName,
+    ShadingMode,
+    Shadows,
+    TangentBasis,
+    values,
+)
 
 __all__ = [
     "ARTEFACTS",
     "GENERATORS",
-    "SHADING_MODES",
     "BakeSpec",
     "CameraSpec",
     "DisplaceSpec",
@@ -75,54 +88,17 @@ __all__ = [
     "scene_schema_text",
 ]
 
-# ------------------------------------------------------------------ names (mirrors, tested)
+# ------------------------------------------------------------------ names (from warpbump.types)
 
-SHADING_MODES = (
-    "flat",
-    "smooth",
-    "normal",
-    "normal_object",
-    "bump",
-    "horizon",
-    "parallax",
-    "parallax_limited",
-    "steep_parallax",
-    "pom",
-    "relief",
-    "displacement_raycast",
-    "ground_truth",
-)
-"""`warpbump.shade.ShadingMode` values, in its order."""
-
-BAKE_MAPS = ("normal_tangent", "normal_object", "height", "coverage", "miss", "horizon")
-"""`warpbump.bake.MAP_NAMES`."""
-DEFAULT_BAKE_MAPS = ("normal_tangent", "normal_object", "height", "coverage", "miss")
-BAKE_POLICIES = ("nearest", "outermost")
-HIGH_NORMAL_SOURCES = ("auto", "smooth", "face")
-INTERPOLATIONS = ("linear", "constant")
-SHADOWS = ("auto", "none", "hard", "soft")
 IMAGE_EXTENSIONS = (".png", ".exr")
 
-# Which maps each mode reads (the renderer silently uses a flat normal where a normal map is
-# missing, so the validator insists instead). Every mode needs the height map (load_maps does).
-_NEEDS_NORMAL_TANGENT = (
-    "normal",
-    "horizon",
-    "parallax",
-    "parallax_limited",
-    "steep_parallax",
-    "pom",
-    "relief",
-    "displacement_raycast",
-)
-MODE_MAPS = {
-    mode: ("height",)
-    + (("normal_tangent",) if mode in _NEEDS_NORMAL_TANGENT else ())
-    + (("normal_object",) if mode == "normal_object" else ())
-    + (("horizon",) if mode == "horizon" else ())
-    for mode in SHADING_MODES
-}
-"""Bake map names each shading mode reads."""
+
+def _mode_maps(mode) -> tuple[str, ...]:
+    """The bake maps `mode` reads (its `MODES` row), by name. The validator insists on each, the
+    normal map too: the renderer would silently shade a missing one flat."""
+    return tuple(name.value for name in MODES[ShadingMode(mode)].reads)
+
+
 _MAP_FILES = {
     "normal_tangent": "normal_tangent.png",
     "normal_object": "normal_object.png",
@@ -356,7 +332,7 @@ class CameraSpec:
 
 @dataclass(frozen=True)
 class RenderSpec:
-    """``[render]``: the mesh and material to shade, the modes (`SHADING_MODES` names, in order)
+    """``[render]``: the mesh and material to shade, the modes (`ShadingMode` values, in order)
     and every `warpbump.shade.ShadeConfig` setting except the per-mode ``mode`` and the
     material's ``albedo``/``specular``/``shininess``."""
 
@@ -1541,12 +1517,15 @@ _BAKE = _Table(
             "2 % of the low bbox diagonal",
         ),
         _Field(
-            "policy", _String(BAKE_POLICIES), "nearest", "which hit: nearest the low surface, or outermost"
+            "policy",
+            _String(values(BakePolicy)),
+            "nearest",
+            "which hit: nearest the low surface, or outermost",
         ),
         _Field("ignore_backfaces", _Bool(), False, "skip high faces that face away from the low normal"),
         _Field("closest_if_miss", _Bool(), False, "where every ray misses, use the closest high point"),
-        _Field("high_normals", _String(HIGH_NORMAL_SOURCES), "auto", "auto: the file's normals, else smooth"),
-        _Field("maps", _List(_String(BAKE_MAPS), min_items=1), DEFAULT_BAKE_MAPS, "the maps to bake"),
+        _Field("high_normals", _String(values(HighNormals)), "auto", "auto: the file's normals, else smooth"),
+        _Field("maps", _List(_String(values(MapName)), min_items=1), DEFAULT_MAPS, "the maps to bake"),
         _Field(
             "padding",
             _Either(_int(0), _String(("full",)), convert=lambda v: None if v == "full" else v),
@@ -1814,8 +1793,8 @@ _RENDER = _Table(
             "modes",
             _Either(
                 _String(("all",)),
-                _List(_String(SHADING_MODES)),
-                convert=lambda v: SHADING_MODES if v == "all" else v,
+                _List(_String(values(ShadingMode))),
+                convert=lambda v: values(ShadingMode) if v == "all" else v,
             ),
             None,
             '"all" or a list of shading modes, rendered in that order',
@@ -1826,9 +1805,12 @@ _RENDER = _Table(
         _Field("relief_linear", _int(1, 4096), 16, "linear steps of relief mapping"),
         _Field("relief_binary", _int(0, 64), 6, "binary refinement steps of relief mapping"),
         _Field("raycast_max_steps", _int(1, 65536), 512, "most texel steps of displacement_raycast"),
-        _Field("interpolation", _String(INTERPOLATIONS), "linear", "heights of displacement_raycast"),
+        _Field("interpolation", _String(values(Interpolation)), "linear", "heights of displacement_raycast"),
         _Field(
-            "shadows", _String(SHADOWS), "auto", "self-shadows; auto = hard for displacement_raycast only"
+            "shadows",
+            _String(values(Shadows)),
+            "auto",
+            "self-shadows; auto = hard for displacement_raycast only",
         ),
         _Field("shadow_steps", _int(1, 4096), 32, "steps of a height-field shadow ray"),
         _Field("softness", _Number(0), 4.0, "penumbra of soft shadows"),
@@ -2048,7 +2030,7 @@ def _assemble(v: dict, file: Path, ctx: _Context) -> Scene:
         fail(("bake", "maps"), 'shading reads the "height" map: add it (or set render.modes = [])')
     for k, mode in enumerate(modes):
         where = ("render", "modes", k)
-        for needed in MODE_MAPS[mode]:
+        for needed in _mode_maps(mode):
             if bake is not None and needed not in bake.maps:
                 fail(where, f'mode "{mode}" needs the "{needed}" map: add it to bake.maps')
             if maps is not None and maps.directory is not None and needed != "height":
@@ -2231,7 +2213,10 @@ def scene_reference_markdown() -> str:
         else:
             section(f"`[{f.name}]`", f.name, f.type)
     out.extend(["### Shading modes and the maps they read", "", "| mode | maps |", "|---|---|"])
-    out.extend(f"| `{m}` | {', '.join(f'`{n}`' for n in maps)} |" for m, maps in MODE_MAPS.items())
+    out.extend(
+        f"| `{m}` | {', '.join(f'`{n}`' for n in maps)} |"
+        for m, maps in ((m.value, _mode_maps(m)) for m in ShadingMode)
+    )
     out.extend(["", "### Artefacts", "", "| artefact | what |", "|---|---|"])
     out.extend(f"| `{name}` | {what} |" for name, what in ARTEFACTS.items())
     return "\n".join(out).rstrip() + "\n"

@@ -11,7 +11,6 @@ h ∈ [0, 1], displacement = scale·(h − mid_level) along the smoothed normal,
 
 from __future__ import annotations
 
-import enum
 import math
 import time
 from dataclasses import dataclass, field
@@ -27,53 +26,22 @@ from .mesh import Mesh
 from .tangents import compute_tangents
 from .tessellate import DEFAULT_MAX_FACES
 from .textures import build_max_mip, build_mip_texture
-from .types import InputError
+from .types import (
+    MODES,
+    InputError,
+    Interpolation,
+    MapName,
+    ShadingMode,
+    ShadingModeId,
+    ShadowKind,
+    Shadows,
+    kernel_id,
+    values,
+)
 
 MAX_MICRO_FACES = DEFAULT_MAX_FACES
 """The most triangles the ground truth's micro-mesh may have: a larger height map gets fewer
 micro-mesh vertices per texel than `ShadeConfig.micro_subdivision` asks (and a note says so)."""
-
-
-class ShadingMode(str, enum.Enum):
-    """Every mapping mode of the renderer (see README and the research notes for sources)."""
-
-    FLAT = "flat"
-    SMOOTH = "smooth"
-    NORMAL = "normal"
-    NORMAL_OBJECT = "normal_object"
-    BUMP = "bump"
-    HORIZON = "horizon"
-    PARALLAX = "parallax"
-    PARALLAX_LIMITED = "parallax_limited"
-    STEEP_PARALLAX = "steep_parallax"
-    POM = "pom"
-    RELIEF = "relief"
-    DISPLACEMENT_RAYCAST = "displacement_raycast"
-    GROUND_TRUTH = "ground_truth"
-
-
-_MODE_IDS = {
-    ShadingMode.FLAT: 0,
-    ShadingMode.SMOOTH: 1,
-    ShadingMode.NORMAL: 2,
-    ShadingMode.NORMAL_OBJECT: 3,
-    ShadingMode.BUMP: 4,
-    ShadingMode.HORIZON: 5,
-    ShadingMode.PARALLAX: 6,
-    ShadingMode.PARALLAX_LIMITED: 7,
-    ShadingMode.STEEP_PARALLAX: 8,
-    ShadingMode.POM: 9,
-    ShadingMode.RELIEF: 10,
-    ShadingMode.DISPLACEMENT_RAYCAST: 11,
-}
-HEIGHT_MODES = (
-    ShadingMode.PARALLAX,
-    ShadingMode.PARALLAX_LIMITED,
-    ShadingMode.STEEP_PARALLAX,
-    ShadingMode.POM,
-    ShadingMode.RELIEF,
-    ShadingMode.DISPLACEMENT_RAYCAST,
-)
 
 
 MAX_IMAGE_SIDE = 16384
@@ -369,13 +337,10 @@ class Renderer:
 
     # ------------------------------------------------------------------ rendering
     def render(self, camera: Camera, lights: list[Light] | tuple[Light, ...], config: ShadeConfig) -> Image:
-        mode = ShadingMode(config.mode)
-        if mode == ShadingMode.HORIZON and self.maps.horizon is None:
-            raise InputError(
-                "horizon mode needs a horizon map (bake with --maps horizon, or SurfaceMaps.from_height)"
-            )
-        if mode == ShadingMode.NORMAL_OBJECT and self.maps.normal_object is None:
-            raise InputError("normal_object mode needs an object-space normal map")
+        mode = _mode(config.mode)
+        for name in MODES[mode].reads:
+            if name != MapName.NORMAL_TANGENT and getattr(self.maps, name.value) is None:
+                raise InputError(f"{mode.value} mode needs {_MAP_SOURCES[name]}")
         if not lights:
             raise InputError("at least one light is needed")
         dev = self.device
@@ -520,26 +485,43 @@ def _check_maps(maps: SurfaceMaps) -> SurfaceMaps:
     return maps
 
 
+def _mode(mode) -> ShadingMode:
+    try:
+        return ShadingMode(mode)
+    except ValueError:
+        raise InputError(f"unknown shading mode {mode!r}; modes: {', '.join(values(ShadingMode))}") from None
+
+
+# what a mode that reads a map says when the maps lack it (a missing normal_tangent map reads as
+# the flat +Z normal: see `ModeInfo.reads`)
+_MAP_SOURCES = {
+    MapName.HEIGHT: "a height map",
+    MapName.NORMAL_OBJECT: "an object-space normal map",
+    MapName.HORIZON: "a horizon map (bake with --maps horizon, or SurfaceMaps.from_height)",
+}
+
+
 def _params(
     config: ShadeConfig, samples: int, mode: ShadingMode, has_albedo: bool
 ) -> shade_kernels.ShadeParams:
-    if config.interpolation not in ("linear", "constant"):
+    if config.interpolation not in values(Interpolation):
         raise InputError("interpolation must be 'linear' or 'constant'")
     shadows = config.shadows
-    if shadows == "auto":
-        shadows = "hard" if mode == ShadingMode.DISPLACEMENT_RAYCAST else "none"
-    if shadows not in ("none", "hard", "soft"):
+    if shadows == Shadows.AUTO:
+        shadows = Shadows.HARD if mode == ShadingMode.DISPLACEMENT_RAYCAST else Shadows.NONE
+    if shadows not in values(Shadows):
         raise InputError("shadows must be one of none, hard, soft, auto")
     if config.steps_min < 1 or config.steps_max < config.steps_min:
         raise InputError("need 1 ≤ steps_min ≤ steps_max")
     p = shade_kernels.ShadeParams()
-    p.mode = _MODE_IDS.get(mode, -1)
+    if mode != ShadingMode.GROUND_TRUTH:  # it has a kernel of its own, which reads no mode id
+        p.mode = kernel_id(ShadingModeId, mode)
     p.samples = int(samples)
     p.steps_min, p.steps_max = int(config.steps_min), int(config.steps_max)
     p.relief_linear, p.relief_binary = int(config.relief_linear), int(config.relief_binary)
     p.raycast_max_steps = int(config.raycast_max_steps)
-    p.linear_heights = int(config.interpolation == "linear")
-    p.shadows = {"none": 0, "hard": 1, "soft": 2}[shadows]
+    p.linear_heights = int(config.interpolation == Interpolation.LINEAR)
+    p.shadows = kernel_id(ShadowKind, Shadows(shadows))
     p.shadow_steps = int(config.shadow_steps)
     p.softness = float(config.softness)
     p.horizon_soft = float(config.horizon_soft)

@@ -13,13 +13,11 @@ Barycentrics follow Warp's convention (weights of corners 0 and 1; corner 2 gets
 
 import warp as wp
 
+from ..types import BakePolicyId
 from . import raster
 from .frames import interpolate_frame, world_to_tangent
 
 wp.set_module_options({"enable_backward": False})
-
-POLICY_NEAREST = wp.constant(0)  # the hit closest to the low surface, in front or behind
-POLICY_OUTERMOST = wp.constant(1)  # the first hit of a ray cast inward from the front offset
 
 # Back-face rejection continues a ray past rejected hits at most this many times.
 MAX_REJECTED_HITS = wp.constant(16)
@@ -84,7 +82,7 @@ def search_along_normal(
 ) -> RayHit:
     """Search the high mesh around low point p along unit normal n within [−rear, +front].
     Returns the hit with `t` replaced by the signed distance along n (positive = in front)."""
-    if policy == POLICY_OUTERMOST:
+    if policy == BakePolicyId.OUTERMOST:
         origin = p + n * front
         hit = closest_accepted_hit(mesh, origin, -n, front + rear, n, reject_back)
         if hit.found:

@@ -63,13 +63,9 @@ flagged faces.
 
 import warp as wp
 
-wp.set_module_options({"enable_backward": False})
+from ..types import IntersectionFlag
 
-# Per-face bits; the same values as warpbump.types.IntersectionFlag (kept literal here so the
-# kernels module stays free of host imports).
-FLAG_INTERSECTING = wp.constant(1)
-FLAG_FLIPPED = wp.constant(2)
-FLAG_DEGENERATE = wp.constant(4)
+wp.set_module_options({"enable_backward": False})
 
 DEGENERATE_RELATIVE_AREA = 1.0e-10
 """A face is degenerate when twice its area is at most this times its longest edge squared
@@ -489,8 +485,8 @@ def prepare_faces(
     flags: wp.array(dtype=wp.uint8),
     counters: wp.array(dtype=wp.int64),
 ):
-    """Per face f: flags[f] = FLAG_DEGENERATE for faces of (relatively) zero area; else, with a
-    reference (the same faces over rest positions `ref_points`), FLAG_FLIPPED when
+    """Per face f: flags[f] = IntersectionFlag.DEGENERATE for faces of (relatively) zero area; else, with a
+    reference (the same faces over rest positions `ref_points`), IntersectionFlag.FLIPPED when
     `face_inverted` (never for faces that are degenerate in the reference); else 0. counters[2]
     counts the flagged faces."""
     f = wp.tid()
@@ -503,13 +499,13 @@ def prepare_faces(
     c = points[i2]
     flag = int(0)
     if triangle_degenerate(a, b, c) != 0:
-        flag = FLAG_DEGENERATE
+        flag = IntersectionFlag.DEGENERATE
     elif has_reference != 0:
         ra = ref_points[i0]
         rb = ref_points[i1]
         rc = ref_points[i2]
         if triangle_degenerate(ra, rb, rc) == 0 and face_inverted(ra, rb, rc, a, b, c) != 0:
-            flag = FLAG_FLIPPED
+            flag = IntersectionFlag.FLIPPED
     flags[f] = wp.uint8(flag)
     if flag != 0:
         wp.atomic_add(counters, 2, wp.int64(1))
@@ -538,7 +534,7 @@ def query_box(p0: wp.vec3d, p1: wp.vec3d, p2: wp.vec3d, center: wp.vec3d):
 
 @wp.func
 def is_degenerate(flags: wp.array(dtype=wp.uint8), f: int) -> bool:
-    return (wp.int32(flags[f]) & FLAG_DEGENERATE) != 0
+    return (wp.int32(flags[f]) & IntersectionFlag.DEGENERATE) != 0
 
 
 @wp.func

@@ -10,6 +10,7 @@ modes work in the (u, v, z) space of `kernels.heightmodes`.
 
 import warp as wp
 
+from ..types import ShadingModeId, ShadowKind
 from .camera import CameraParams, Ray, camera_ray, plane_hit
 from .frames import interpolate_frame, tangent_to_world
 from .heightmodes import (
@@ -30,23 +31,6 @@ from .heightmodes import (
 from .sampling import MipTexture, lod_from_footprint, sample_trilinear, toksvig_exponent
 
 wp.set_module_options({"enable_backward": False})
-
-MODE_FLAT = wp.constant(0)
-MODE_SMOOTH = wp.constant(1)
-MODE_NORMAL = wp.constant(2)
-MODE_NORMAL_OBJECT = wp.constant(3)
-MODE_BUMP = wp.constant(4)
-MODE_HORIZON = wp.constant(5)
-MODE_PARALLAX = wp.constant(6)
-MODE_PARALLAX_LIMITED = wp.constant(7)
-MODE_STEEP = wp.constant(8)
-MODE_POM = wp.constant(9)
-MODE_RELIEF = wp.constant(10)
-MODE_RAYCAST = wp.constant(11)
-
-SHADOW_NONE = wp.constant(0)
-SHADOW_HARD = wp.constant(1)
-SHADOW_SOFT = wp.constant(2)
 
 
 @wp.struct
@@ -70,7 +54,7 @@ class ShadeParams:
     relief_binary: int
     raycast_max_steps: int
     linear_heights: int  # displacement_raycast: 1 piecewise-linear, 0 piecewise-constant
-    shadows: int  # SHADOW_* for the height-field modes
+    shadows: int  # a ShadowKind, for the height-field modes
     shadow_steps: int
     softness: float
     horizon_soft: float  # radians; 0 = hard horizon shadows
@@ -267,12 +251,14 @@ def shade_kernel(
         linear = int(1)  # height reconstruction of the search and its shadows: bilinear …
         hit_z = float(0.0)
         mode = params.mode
-        if mode == MODE_FLAT:
+        if mode == ShadingModeId.FLAT:
             normal = q.normal
             use_normal_map = 0
-        elif mode == MODE_SMOOTH:
+        elif mode == ShadingModeId.SMOOTH:
             use_normal_map = 0
-        elif mode == MODE_NORMAL_OBJECT:
+        elif mode == ShadingModeId.NORMAL:
+            use_normal_map = 1  # the tangent-space normal map at uv0, read below
+        elif mode == ShadingModeId.NORMAL_OBJECT:
             use_normal_map = 0
             object_lod = float(0.0)
             if params.mipmaps != 0:
@@ -281,7 +267,7 @@ def shade_kernel(
                 )
             no = sample_trilinear(object_normal_map, uv, object_lod)
             normal = wp.normalize(wp.vec3(no[0], no[1], no[2]))
-        elif mode == MODE_BUMP:
+        elif mode == ShadingModeId.BUMP:
             use_normal_map = 0
             # central differences of the height field one texel either side, in world units
             du = 1.0 / float(hf.height.shape[1])
@@ -297,37 +283,42 @@ def shade_kernel(
             if wp.dot(bumped, n_smooth) < 0.0:
                 bumped = -bumped
             normal = wp.normalize(bumped)
-        elif mode == MODE_HORIZON:
+        elif mode == ShadingModeId.HORIZON:
             shadow_kind = 1
-        elif mode == MODE_PARALLAX or mode == MODE_PARALLAX_LIMITED:
+        elif mode == ShadingModeId.PARALLAX or mode == ShadingModeId.PARALLAX_LIMITED:
             view = world_to_uvz(pu, pv, n_smooth, to_eye)
-            if mode == MODE_PARALLAX:
+            if mode == ShadingModeId.PARALLAX:
                 uv = parallax_uv(hf, uv0, view)
             else:
                 uv = parallax_limited_uv(hf, uv0, view)
-        elif mode >= MODE_STEEP:
+        elif (
+            mode == ShadingModeId.STEEP_PARALLAX
+            or mode == ShadingModeId.POM
+            or mode == ShadingModeId.RELIEF
+            or mode == ShadingModeId.DISPLACEMENT_RAYCAST
+        ):
             dir_uvz = world_to_uvz(pu, pv, n_smooth, ray.direction)
             hit = HeightHit()
-            if mode == MODE_STEEP:
+            if mode == ShadingModeId.STEEP_PARALLAX:
                 hit = steep_parallax_search(hf, uv0, dir_uvz, params.steps_min, params.steps_max)
-            elif mode == MODE_POM:
+            elif mode == ShadingModeId.POM:
                 hit = pom_search(hf, uv0, dir_uvz, params.steps_min, params.steps_max)
-            elif mode == MODE_RELIEF:
+            elif mode == ShadingModeId.RELIEF:
                 hit = relief_search(hf, uv0, dir_uvz, params.relief_linear, params.relief_binary)
-            else:
+            else:  # DISPLACEMENT_RAYCAST, the last of the four this branch admits
                 hit = raycast_search(hf, uv0, dir_uvz, params.linear_heights, params.raycast_max_steps)
             uv = hit.uv
             # Shadow rays start on the height field itself: a search's hit lies on a chord of the
             # sampled profile, which can sit just under a convex bilinear surface and would shadow
             # itself.
-            if mode == MODE_RAYCAST:
+            if mode == ShadingModeId.DISPLACEMENT_RAYCAST:
                 linear = params.linear_heights
             if linear != 0:
                 hit_z = wp.max(hit.z, surface_z(hf, uv, linear))
             else:
                 hit_z = hit.z  # exact on a column top or wall; the wall's uv sits on a texel edge
             point = p + uvz_to_world(pu, pv, n_smooth, dir_uvz * hit.t)
-            if params.shadows != SHADOW_NONE:
+            if params.shadows != ShadowKind.NONE:
                 shadow_kind = 2
         nt = wp.vec4(0.0, 0.0, 1.0, 0.0)
         if use_normal_map != 0:
@@ -358,7 +349,7 @@ def shade_kernel(
                 vis = horizon_visibility(horizon, uv, lv, hf.wrap, params.horizon_soft)
             elif shadow_kind == 2:
                 lv = world_to_uvz(pu, pv, n_smooth, to_light)
-                if params.shadows == SHADOW_HARD:
+                if params.shadows == ShadowKind.HARD:
                     vis = shadow_hard(hf, uv, hit_z, lv, params.shadow_steps, linear)
                 else:
                     vis = shadow_soft(hf, uv, hit_z, lv, params.shadow_steps, params.softness, linear)
