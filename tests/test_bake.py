@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from subjects import mirrored_sphere, rectangle
@@ -604,3 +606,17 @@ def test_memory_estimate_refuses_too_large(monkeypatch):
     high, _ = height_field_grid(4)
     with pytest.raises(InputError, match=r"needs about \d+\.\d GiB"):
         bake(high, procedural.plane(), BakeConfig(size=16384, samples=8, device="cpu"))
+
+
+def test_face_normals_follow_the_high_mesh_facets_outward(device):
+    """high_normals="face": each texel carries the normal of the high triangle it hit — within
+    a facet's angle of the smooth normals there, pointing out of the surface as they do."""
+    low = procedural.uv_sphere(1.0, 16, 32)
+    high = procedural.bumpy_sphere(48, 96)
+    cfg = BakeConfig(size=64, front=0.08, rear=0.08, device=device)
+    smooth = bake(high, low, dataclasses.replace(cfg, high_normals="smooth"))
+    face = bake(high, low, dataclasses.replace(cfg, high_normals="face"))
+    sel = interior(face.coverage > 0)
+    err = angle_deg(face.normal_object, smooth.normal_object)[sel]
+    assert 0.1 < err.mean() < 2.0 and err.max() < 8.0, (err.mean(), err.max())
+    assert (face.normal_tangent[..., 2][sel] > 0.9).all()

@@ -13,7 +13,7 @@ import warp as wp
 from warpbump import procedural
 from warpbump.cli import main
 from warpbump.io.images import read_image, read_image_raw, write_image
-from warpbump.io.meshes import save_mesh
+from warpbump.io.meshes import load_mesh, save_mesh
 
 
 @pytest.fixture
@@ -527,3 +527,46 @@ def test_shade_png_is_the_srgb_encoding_of_the_linear_exr(capsys, tmp_path, mesh
     png, linear = read_image(tmp_path / "a.png"), read_image(tmp_path / "a.exr")
     assert linear.std() > 0.02  # a picture, not a blank
     np.testing.assert_allclose(png, linear_to_srgb(np.clip(linear, 0, 1)), atol=0.6 / 255 + 2e-3)
+
+
+@pytest.mark.parametrize(
+    ("flag", "setting"),
+    [("--closest-if-miss", "closest_if_miss"), ("--ignore-backfaces", "ignore_backfaces")],
+)
+def test_each_bake_switch_sets_its_own_setting(capsys, tmp_path, meshes, flag, setting):
+    out = tmp_path / "maps"
+    code, _, err = run(capsys, "bake", "--high", meshes["high"], "--low", meshes["low"], "--out", out,
+                       "--size", 16, "--quiet", flag)  # fmt: skip
+    assert code == 0, err
+    settings = json.loads((out / "bake.json").read_text())["settings"]
+    others = {"closest_if_miss", "ignore_backfaces"} - {setting}
+    assert settings[setting] is True and all(settings[o] is False for o in others)
+    assert (out / "fallback.png").exists() == (setting == "closest_if_miss")
+
+
+def test_shade_aovs_hold_the_passes_they_name(capsys, tmp_path, meshes):
+    """Each AOV file holds its own pass, as the API's `Image` has it."""
+    from warpbump.io.maps import load_maps
+    from warpbump.shade import Camera, Light, ShadeConfig, shade
+
+    maps_dir = tmp_path / "maps"
+    assert run(capsys, "bake", "--high", meshes["high"], "--low", meshes["low"], "--out", maps_dir,
+               "--size", 16, "--quiet")[0] == 0  # fmt: skip
+    eye, target = (0.2, -0.9, 1.0), (0.0, 0.0, 0.0)  # the 1×1 plane fills most of the frame
+    code, _, err = run(capsys, "shade", meshes["low"], "--maps", maps_dir, "--out", tmp_path / "a.exr",
+                       "--size", "20x14", "--camera", "0.2,-0.9,1.0", "--target", "0,0,0",
+                       "--light", "0.5,-0.3,1", "--mode", "pom", "--aovs")  # fmt: skip
+    assert code == 0, err
+    camera = Camera(position=eye, target=target, width=20, height=14)
+    ref = shade(load_mesh(meshes["low"]), load_maps(maps_dir), camera, [Light(direction=(0.5, -0.3, 1.0))],
+                ShadeConfig(mode="pom"))  # fmt: skip
+    assert ref.hit.mean() > 0.2
+    np.testing.assert_allclose(read_image(tmp_path / "a.exr"), ref.color, atol=1e-6)
+    np.testing.assert_allclose(
+        read_image(tmp_path / "a_depth.exr"), np.where(ref.hit, ref.depth, 0), atol=1e-5
+    )
+    np.testing.assert_allclose(read_image(tmp_path / "a_normal.exr"), ref.normal, atol=1e-6)
+    uv = read_image(tmp_path / "a_uv.exr")
+    np.testing.assert_allclose(uv[..., :2], ref.uv, atol=1e-6)
+    assert (uv[..., 2] == 0).all()
+    np.testing.assert_allclose(read_image(tmp_path / "a_shadow.exr"), ref.shadow, atol=1e-6)

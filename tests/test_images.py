@@ -385,3 +385,16 @@ def test_importing_module_does_not_load_codecs():
     code = "import sys, warpbump.io.images; print('png' in sys.modules, 'OpenEXR' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
+
+
+def test_srgb_transfer_is_iec_61966_2_1():
+    """linear → sRGB against the standard's piecewise curve in float64 (linear below 0.0031308,
+    a 2.4 power above) and the 8-bit codes every image tool agrees on."""
+    from warpbump.encoding import linear_to_srgb
+
+    x = np.concatenate([np.linspace(0, 0.01, 101), np.linspace(0.01, 1, 991)])
+    ref = np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
+    np.testing.assert_allclose(linear_to_srgb(x), ref, atol=2e-7)
+    codes = np.round(255 * linear_to_srgb(np.array([0.001, 0.005, 0.01, 0.05, 0.18, 0.5, 1.0])))
+    assert codes.tolist() == [3, 16, 25, 63, 118, 188, 255]  # 18 % grey is 118, half is 188
+    np.testing.assert_allclose(linear_to_srgb(np.array([-0.5, 2.0])), [0.0, 1.0], atol=1e-7)  # clipped

@@ -461,3 +461,35 @@ def test_scene_bounds_agree():
         procedural.engraved_box(1.0, "grid", 0.02, 0.2, 0.2, segments=32)
     for pattern in sc.GENERATORS["engraved_box"][2][1].type.choices:
         procedural.engraved_box(pattern=pattern, segments=32)
+
+
+def test_bumpy_sphere_normal_is_the_normal_of_its_surface():
+    """The analytic normal against central differences of the documented surface
+    r(x̂) = 1 + a·sin(f·x)·cos(f·y)·sin(f·z), written out here (not the module's gradient)."""
+    a, f = 0.05, 4
+    rng = np.random.default_rng(11)
+    d = rng.normal(size=(500, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+
+    def surface(u):
+        u = u / np.linalg.norm(u, axis=-1, keepdims=True)
+        r = 1 + a * np.sin(f * u[..., 0]) * np.cos(f * u[..., 1]) * np.sin(f * u[..., 2])
+        return u * r[..., None]
+
+    t1 = np.cross(d, rng.normal(size=3))
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.cross(d, t1)
+    eps = 1e-5
+    du = surface(d + eps * t1) - surface(d - eps * t1)
+    dv = surface(d + eps * t2) - surface(d - eps * t2)
+    fd = np.cross(du, dv)
+    fd /= np.linalg.norm(fd, axis=1, keepdims=True)
+    fd *= np.sign(np.einsum("ij,ij->i", fd, d))[:, None]  # outward
+    n = procedural.bumpy_sphere_normal(surface(d), amplitude=a, frequency=f)
+    assert np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", n, fd), -1, 1))).max() < 1e-3
+    mesh = procedural.bumpy_sphere(16, 32, amplitude=a, frequency=f)
+    np.testing.assert_allclose(
+        mesh.corner_normals.reshape(-1, 3),
+        procedural.bumpy_sphere_normal(mesh.corner_positions().reshape(-1, 3), amplitude=a, frequency=f),
+        atol=1e-12,
+    )

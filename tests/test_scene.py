@@ -954,3 +954,21 @@ def test_generator_parameters_match_procedural():
 def test_scene_module_does_not_import_warp():
     code = "import sys, warpbump.scene; assert 'warp' not in sys.modules, 'warp imported'"
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+
+
+@pytest.mark.parametrize(
+    ("params", "ok"),
+    [
+        ("size = 1.0\nradius = 0.5\n", True),  # "at most size/2": the limit itself is allowed
+        ("size = 1.0\nradius = 0.5000001\n", False),
+        ("major_radius = 1.0\nminor_radius = 0.999\n", True),
+        ("major_radius = 1.0\nminor_radius = 1.0\n", False),  # "less than": the limit is not
+    ],
+)
+def test_generator_limits_are_inclusive_or_strict_as_documented(tmp_path, params, ok):
+    generator = "rounded_box" if "radius = 0.5" in params else "torus"
+    path = write(tmp_path, f'[meshes.a]\ngenerator = "{generator}"\n{params}\n[maps]\nheight = "bricks"\n')
+    if ok:
+        assert load_scene(path).meshes["a"].source == generator
+    else:
+        assert "expected" in error_of(path)

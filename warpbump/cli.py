@@ -619,7 +619,7 @@ def cmd_bake(args: argparse.Namespace) -> int:
 def cmd_check(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .intersect import check_self_intersections, predict_folds
+    from .displace_check import displace_and_check
     from .io.files import atomic_output, check_output_file
     from .io.meshes import MESH_EXTENSIONS, load_mesh, save_mesh
 
@@ -660,41 +660,29 @@ def cmd_check(args: argparse.Namespace) -> int:
         if not can_show_windows():
             raise InputError("--show needs a display (DISPLAY is not set): use --screenshot FILE.png")
     start = time.perf_counter()
-    mesh = load_mesh(args.mesh)
-    reference = None
-    prediction = None
+    height = None
     if args.height is not None:
-        from .displace import displace
         from .io import images
-        from .tessellate import tessellate
 
         height = images.read_image(args.height)
         if height.ndim == 3:
             height = height[..., 0]
-        if args.subdivide or args.edge_length is not None:
-            mesh = tessellate(mesh, levels=args.subdivide or None, edge_length=args.edge_length)
-        result = displace(mesh, height, scale=args.scale, mid_level=mid_level)
-        reference = result.base
-        prediction = predict_folds(result.base, result.displacement)
-        mesh = result.mesh
-    report = check_self_intersections(mesh, reference=reference, device=args.device)
+    result = displace_and_check(
+        load_mesh(args.mesh),
+        height,
+        scale=args.scale,
+        mid_level=mid_level,
+        levels=args.subdivide,
+        edge_length=args.edge_length,
+        device=args.device,
+    )
+    mesh, report = result.mesh, result.report
     elapsed = time.perf_counter() - start
     data = report.to_json()
     data.update({"file": str(args.mesh), "faces": mesh.n_faces, "seconds_total": elapsed})
-    predicted = None
-    if prediction is not None:
-        from .types import IntersectionFlag
-
-        predicted = prediction.folds_at(1.0)
-        detected = (report.face_flags & (IntersectionFlag.INTERSECTING | IntersectionFlag.FLIPPED)) != 0
-        data["prediction"] = {
-            "predicted_fold_faces": int(np.count_nonzero(predicted)),
-            "largest_safe_scale_factor": prediction.largest_safe_scale,
-            "largest_safe_scale": prediction.largest_safe_scale * args.scale,
-            "predicted_and_detected": int(np.count_nonzero(predicted & detected)),
-            "detected_not_predicted": int(np.count_nonzero(detected & ~predicted)),
-            "predicted_not_detected": int(np.count_nonzero(predicted & ~detected)),
-        }
+    predicted = result.predicted
+    if result.prediction is not None:
+        data["prediction"] = result.prediction_summary()
     if args.report:
         with atomic_output(args.report) as tmp:
             tmp.write_text(json.dumps(data, indent=2) + "\n")
@@ -712,18 +700,14 @@ def cmd_check(args: argparse.Namespace) -> int:
             show=args.show,
             title=Path(args.mesh).name,
         )
-    from .types import IntersectionFlag
-
-    flipped = int(np.count_nonzero(report.face_flags & IntersectionFlag.FLIPPED))
-    folds = "" if prediction is None else f", {int(np.count_nonzero(predicted))} predicted-fold faces"
+    folds = "" if predicted is None else f", {int(np.count_nonzero(predicted))} predicted-fold faces"
     print(
         f"{args.mesh}: {mesh.n_faces} faces, {report.n_intersecting_faces} intersecting faces in "
-        f"{len(report.pairs)} pairs, {flipped} flipped{folds}, {elapsed:.2f} s on {report.device}"
+        f"{len(report.pairs)} pairs, {result.flipped_faces} flipped{folds}, "
+        f"{elapsed:.2f} s on {report.device}"
     )
-
     # a folded (flipped) surface is as broken as an intersecting one; degenerate faces are only reported
-    broken = (report.face_flags & (IntersectionFlag.INTERSECTING | IntersectionFlag.FLIPPED)) != 0
-    return 1 if broken.any() else 0
+    return 1 if result.broken.any() else 0
 
 
 def _shading_modes():

@@ -332,9 +332,7 @@ def _errors(renders, maps) -> dict:
 
 # ---------------------------------------------------------------------------- displace
 def _displace(scene, meshes, maps, out, artefacts, device, say) -> dict:
-    from .displace import displace
-    from .intersect import check_self_intersections, predict_folds
-    from .tessellate import tessellate
+    from .displace_check import displace_and_check
 
     spec = scene.displace
     base = meshes[spec.mesh]
@@ -351,25 +349,31 @@ def _displace(scene, meshes, maps, out, artefacts, device, say) -> dict:
             spec.height.mid_level,
             bool(spec.height.wrap),
         )
-    density = (h.shape[1], h.shape[0]) if spec.texel_density else None
-    mesh = base
-    if spec.levels or spec.edge_length or density:
-        mesh = tessellate(base, levels=spec.levels, edge_length=spec.edge_length, texel_density=density)
-    result = displace(
-        mesh, h, scale=scale, mid_level=mid, wrap=wrap, keep_hard_edges=spec.keep_hard_edges, device=device
+    result = displace_and_check(
+        base,
+        h,
+        scale=scale,
+        mid_level=mid,
+        wrap=wrap,
+        keep_hard_edges=spec.keep_hard_edges,
+        levels=spec.levels,
+        edge_length=spec.edge_length,
+        texel_density=spec.texel_density,
+        check=spec.check,
+        device=device,
     )
-    info = {"faces": result.mesh.n_faces, "max_displacement": float(result.max_displacement)}
+    displaced = result.displaced
+    info = {"faces": result.mesh.n_faces, "max_displacement": float(displaced.max_displacement)}
     say(f"displaced {spec.mesh}: {result.mesh.n_faces} faces")
     if spec.check:
-        report = check_self_intersections(result.mesh, reference=result.base, device=device)
-        prediction = predict_folds(result.base, result.displacement)
+        report = result.report
         info.update(
             {
                 "intersecting_faces": report.n_intersecting_faces,
                 "intersecting_pairs": len(report.pairs),
-                "flipped_faces": int(np.count_nonzero(report.face_flags & 2)),
-                "predicted_fold_faces": int(np.count_nonzero(prediction.folds_at(1.0))),
-                "largest_safe_scale": float(prediction.largest_safe_scale * scale),
+                "flipped_faces": result.flipped_faces,
+                "predicted_fold_faces": int(np.count_nonzero(result.predicted)),
+                "largest_safe_scale": float(result.prediction.largest_safe_scale * scale),
                 "seconds": report.seconds,
             }
         )
@@ -381,7 +385,7 @@ def _displace(scene, meshes, maps, out, artefacts, device, say) -> dict:
                 result.mesh,
                 report.face_flags,
                 pairs=report.pairs,
-                predicted=prediction.folds_at(1.0),
+                predicted=result.predicted,
                 screenshot=out / "displace_check.png",
                 title=f"{scene.name}: {spec.mesh}",
                 camera=cam,

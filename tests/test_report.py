@@ -1,0 +1,46 @@
+"""Per-mode image metrics (`warpbump.report.compare`) against hand-computed values."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from warpbump.report import compare
+from warpbump.shade import Image
+
+
+def image(color, uv, shadow, hit=None) -> Image:
+    h, w = color.shape[:2]
+    depth = np.ones((h, w), np.float32) if hit is None else np.where(hit, 1.0, np.inf).astype(np.float32)
+    normal = np.zeros((h, w, 3), np.float32)
+    return Image(color.astype(np.float32), depth, normal, uv.astype(np.float32), shadow.astype(np.float32))
+
+
+def test_metrics_are_what_their_names_say():
+    rng = np.random.default_rng(3)
+    h, w = 8, 10
+    ref_color = rng.uniform(0.2, 0.8, (h, w, 3))
+    uv = rng.uniform(0.2, 0.8, (h, w, 2))
+    ref_shadow = np.ones((h, w))
+    reference = image(ref_color, uv, ref_shadow)
+    texture = (64, 32)
+    shifted_uv = uv + [1.0 / 64, 0.0]  # one texel along u
+    shadow = ref_shadow.copy()
+    shadow[:2] = 0.0  # 20 of 80 pixels in shadow where the reference is lit
+    hit = np.ones((h, w), bool)
+    hit[0, 0] = False  # not compared
+    m = compare(image(ref_color + 0.1, shifted_uv, shadow, hit), reference, texture)
+    assert m["pixels"] == h * w - 1
+    assert m["psnr_db"] == pytest.approx(10 * math.log10(1 / 0.1**2))  # = 20 dB for an error of 0.1
+    assert m["uv_error_texels_mean"] == pytest.approx(1.0, rel=1e-4)
+    assert m["uv_error_texels_p95"] == pytest.approx(1.0, rel=1e-4)
+    assert m["shadow_agreement"] == pytest.approx(60 / 79)
+
+
+def test_identical_images_are_infinitely_close():
+    rng = np.random.default_rng(4)
+    ref = image(rng.uniform(0, 1, (4, 4, 3)), rng.uniform(0, 1, (4, 4, 2)), np.ones((4, 4)))
+    m = compare(ref, ref, (16, 16))
+    assert m["psnr_db"] == math.inf and m["uv_error_texels_mean"] == 0 and m["shadow_agreement"] == 1
