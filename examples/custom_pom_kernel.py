@@ -15,7 +15,7 @@ functions of `warpbump.kernels.api`:
    plus ambient.
 
 Everything the kernel reads is built here from public host functions (`procedural.plane`,
-`compute_tangents`, `surface_derivatives`, `Camera.params`, `Light.struct`), and the normal map
+`compute_tangents`, `surface_derivatives`, `camera_params`, `light_struct`), and the normal map
 itself comes from a second small user kernel (``height_gradient_normal``). With the same mesh,
 maps, camera, lights and a `ShadeConfig(mode="pom", mipmaps=False)`, `render_pom` gives the
 built-in `Renderer.render` image to float rounding (``tests/test_kernel_api.py`` checks it).
@@ -36,13 +36,15 @@ import numpy as np
 import warp as wp
 
 from warpbump import procedural
+from warpbump.config import Camera, Light, ShadeConfig
 from warpbump.encoding import linear_to_srgb
 from warpbump.heightfield import demo_height_field
 from warpbump.io.images import write_image
 from warpbump.kernels import api as wbk
 from warpbump.mesh import Mesh
-from warpbump.shade import Camera, Light, ShadeConfig, ShadingMode, SurfaceMaps, surface_derivatives
+from warpbump.shade import SurfaceMaps, camera_params, light_struct, surface_derivatives
 from warpbump.tangents import compute_tangents
+from warpbump.types import ShadingMode
 
 # warpbump's device functions are forward-only; skipping adjoints also halves the compile time.
 wp.set_module_options({"enable_backward": False})
@@ -276,14 +278,14 @@ def render_pom(
     normal_map = vec3_array(maps.normal_tangent if maps.normal_tangent is not None else flat)
     has_albedo = maps.albedo is not None
     albedo_map = vec3_array(maps.albedo if has_albedo else np.ones((1, 1, 3), np.float32))
-    light_arr = wp.array([light.struct() for light in lights], dtype=wbk.Light, device=dev)
+    light_arr = wp.array([light_struct(light) for light in lights], dtype=wbk.Light, device=dev)
 
     color = wp.empty((camera.height, camera.width), dtype=wp.vec3, device=dev)
     wp.launch(
         pom_kernel,
         dim=color.shape,
         inputs=[
-            camera.params(),
+            camera_params(camera),
             surf,
             hf,
             normal_map,

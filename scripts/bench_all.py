@@ -53,7 +53,8 @@ import warp as wp
 import warpbump.bake as bake_module
 from warpbump import _warp, procedural
 from warpbump.atlas import UVRasterizer
-from warpbump.bake import BakeConfig, _low_arrays, bake, high_mesh_bvh
+from warpbump.bake import _low_arrays, bake, high_mesh_bvh
+from warpbump.config import BakeConfig
 from warpbump.kernels import bake as bake_kernels
 
 wp.set_module_options({"enable_backward": False})
@@ -523,8 +524,9 @@ def brick_scene(width: int, height: int, res: int, device):
     """The shading benchmark's scene: the built-in brick height field (res², scale 0.08) on a
     2×2 plane, a camera at 30° elevation filling most of a width×height frame, one directional
     light. Returns (renderer, camera, lights)."""
+    from warpbump.config import Camera, Light
     from warpbump.heightfield import demo_height_field
-    from warpbump.shade import Camera, Light, Renderer, SurfaceMaps
+    from warpbump.shade import Renderer, SurfaceMaps
 
     device = None if device is None else str(device)
     maps = SurfaceMaps.from_height(
@@ -543,7 +545,8 @@ def brick_scene(width: int, height: int, res: int, device):
 
 
 def bench_shade(dev, sizes, report: Report, peak: PeakMemory, repeat: int) -> None:
-    from warpbump.shade import ShadeConfig, ShadingMode
+    from warpbump.config import ShadeConfig
+    from warpbump.types import ShadingMode
 
     width, height = sizes["shade_size"]
     renderer, camera, lights = brick_scene(width, height, sizes["shade_height_map"], dev)

@@ -23,7 +23,8 @@ sys.path.insert(0, os.path.dirname(__file__))
 import warp as wp
 from bench_all import brick_scene  # the same scene as the full benchmark
 
-from warpbump.shade import ShadeConfig, ShadingMode
+from warpbump.config import ShadeConfig
+from warpbump.types import ShadingMode
 
 
 def main() -> None:

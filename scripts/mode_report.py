@@ -22,11 +22,12 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from warpbump import procedural
+from warpbump.config import Camera, Light, ShadeConfig
 from warpbump.encoding import linear_to_srgb
 from warpbump.heightfield import demo_height_field
 from warpbump.io.sheets import heat_map, write_sheet
 from warpbump.report import markdown_table, mode_errors
-from warpbump.shade import Camera, Light, Renderer, ShadeConfig, SurfaceMaps
+from warpbump.shade import Renderer, SurfaceMaps
 
 
 def scenes(res: int) -> dict[str, np.ndarray]:

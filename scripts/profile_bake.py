@@ -28,7 +28,8 @@ from bench_all import FRONT, REAR, bake_rays, bare_rays_part_kernel, best_time
 import warpbump.bake as bake_module
 from warpbump import _transfer, _warp, procedural
 from warpbump.atlas import UVRasterizer
-from warpbump.bake import BakeConfig, _face_texel_size, _high_normals, _low_arrays, bake, high_mesh_bvh
+from warpbump.bake import _face_texel_size, _high_normals, _low_arrays, bake, high_mesh_bvh
+from warpbump.config import BakeConfig
 from warpbump.kernels import bake as bk
 from warpbump.kernels import raster
 

@@ -9,7 +9,8 @@ import pytest
 from subjects import mirrored_sphere, rectangle
 
 from warpbump import atlas, procedural
-from warpbump.bake import BakeConfig, bake
+from warpbump.bake import bake
+from warpbump.config import BakeConfig
 from warpbump.mesh import Mesh
 from warpbump.tangents import compute_tangents
 from warpbump.types import InputError

@@ -126,7 +126,8 @@ def mirrored_pair(tmp_path_factory):
     (OBJ), and the API bake of the loaded files with the settings of `ROUND_TRIP_ARGS`."""
     from subjects import mirrored_sphere
 
-    from warpbump.bake import BakeConfig, bake
+    from warpbump.bake import bake
+    from warpbump.config import BakeConfig
     from warpbump.io.meshes import load_mesh
 
     d = tmp_path_factory.mktemp("pair")
@@ -153,9 +154,10 @@ def test_bake_files_read_back_as_the_in_memory_bake(capsys, tmp_path, mirrored_p
     hold exactly CONVENTIONS.md's encoding (green flipped for DX in the tangent map only), the
     sidecar records every setting, both height files give the EXR's heights, and the maps
     read back shade like the in-memory ones."""
+    from warpbump.config import Camera, Light, ShadeConfig
     from warpbump.io.maps import load_maps
     from warpbump.io.meshes import load_mesh
-    from warpbump.shade import Camera, Light, Renderer, ShadeConfig, SurfaceMaps
+    from warpbump.shade import Renderer, SurfaceMaps
 
     mem = mirrored_pair["maps"]
     out = tmp_path / "maps"
@@ -503,7 +505,7 @@ def test_unwritable_bake_output_fails_before_baking(capsys, monkeypatch, tmp_pat
 
 def test_cli_defaults_are_the_api_defaults(capsys, tmp_path, meshes):
     """A horizon bake without --horizon-distance records BakeConfig's own default."""
-    from warpbump.bake import BakeConfig
+    from warpbump.config import BakeConfig
 
     out = tmp_path / "maps"
     argv = ["bake", "--high", meshes["high"], "--low", meshes["low"], "--out", out, "--size", 16]
@@ -546,8 +548,9 @@ def test_each_bake_switch_sets_its_own_setting(capsys, tmp_path, meshes, flag, s
 
 def test_shade_aovs_hold_the_passes_they_name(capsys, tmp_path, meshes):
     """Each AOV file holds its own pass, as the API's `Image` has it."""
+    from warpbump.config import Camera, Light, ShadeConfig
     from warpbump.io.maps import load_maps
-    from warpbump.shade import Camera, Light, ShadeConfig, shade
+    from warpbump.shade import shade
 
     maps_dir = tmp_path / "maps"
     assert run(capsys, "bake", "--high", meshes["high"], "--low", meshes["low"], "--out", maps_dir,

@@ -20,8 +20,9 @@ import numpy as np
 import pytest
 import warp as wp
 
+from warpbump.config import Light, ShadeConfig
 from warpbump.kernels import api
-from warpbump.shade import Light, Renderer, ShadeConfig
+from warpbump.shade import Renderer
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "custom_pom_kernel.py"

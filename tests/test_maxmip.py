@@ -22,9 +22,10 @@ import pytest
 import warp as wp
 
 from warpbump import procedural
+from warpbump.config import Camera, Light, ShadeConfig
 from warpbump.heightfield import demo_height_field
 from warpbump.kernels.heightmodes import HeightField
-from warpbump.shade import Camera, Light, Renderer, ShadeConfig, SurfaceMaps
+from warpbump.shade import Renderer, SurfaceMaps
 from warpbump.textures import build_max_mip, max_mip_sizes
 from warpbump.types import InputError
 

@@ -13,9 +13,11 @@ from __future__ import annotations
 import numpy as np
 
 from warpbump import procedural
+from warpbump.config import Camera, Light, ShadeConfig
 from warpbump.microsurface import displaced_micro_mesh
-from warpbump.shade import Camera, Light, ShadeConfig, ShadingMode, SurfaceMaps, shade
+from warpbump.shade import SurfaceMaps, shade
 from warpbump.tessellate import tessellate
+from warpbump.types import ShadingMode
 
 # a coarse UV sphere: 30° creases between its faces
 BASE = procedural.uv_sphere(1.0, 6, 12)

@@ -10,7 +10,7 @@ from warpbump.cli import main
 from warpbump.io.images import read_image
 from warpbump.render_scene import RunOptions, run_scene
 from warpbump.scene import load_scene
-from warpbump.shade import ShadingMode
+from warpbump.types import ShadingMode
 
 SMALL = RunOptions(size=(64, 48), samples=1, bake_size=96)
 
@@ -120,7 +120,8 @@ def test_unreadable_mesh_file_is_reported_at_its_scene_line(tmp_path, capsys):
 
 def test_maps_directory_baked_for_another_mesh_is_warned(tmp_path):
     from warpbump import procedural
-    from warpbump.bake import BakeConfig, bake
+    from warpbump.bake import bake
+    from warpbump.config import BakeConfig
     from warpbump.io.maps import save_maps
 
     plane = procedural.plane(1.0, 2)  # 8 triangles; the scene shades a sphere
@@ -142,28 +143,25 @@ def test_scene_renders_what_the_api_renders_from_an_in_memory_bake(tmp_path):
     renders are the API's pixels, to the 16-bit maps' quantisation and 8-bit sRGB rounding."""
     import dataclasses
 
-    from warpbump.bake import BakeConfig, bake
+    from warpbump.bake import bake
+    from warpbump.config import Camera, Light
     from warpbump.encoding import linear_to_srgb
     from warpbump.render_scene import build_mesh
-    from warpbump.shade import Camera, Light, Renderer, ShadeConfig, SurfaceMaps
+    from warpbump.shade import Renderer, SurfaceMaps
 
     scene = load_scene("scenes/showcase.toml")
     modes = ("normal", "bump", "pom")
     run_scene(scene, RunOptions(out_dir=tmp_path, size=(64, 48), samples=1, bake_size=64, modes=modes))
     meshes = {name: build_mesh(spec) for name, spec in scene.meshes.items()}
-    config = BakeConfig(**{**scene.bake.config_kwargs(), "size": 64, "height": None, "device": "cpu"})
+    config = dataclasses.replace(scene.bake.config, size=64, height=None, device="cpu")
     maps = bake(meshes[scene.bake.high], meshes[scene.bake.low], config)
     renderer = Renderer(meshes[scene.render.mesh], SurfaceMaps.from_mapset(maps), device="cpu")
     output = dataclasses.replace(scene.output, width=64, height=48, samples=1)
     camera = Camera(**scene.cameras[0].camera_kwargs(output)[0])
     lights = [Light(**spec.light_kwargs()) for spec in scene.lights]
     for mode in modes:
-        kwargs = {
-            **scene.render.shade_kwargs(mode, scene.material),
-            "mode": ShadingMode(mode),
-            "device": "cpu",
-        }
-        api = renderer.render(camera, lights, ShadeConfig(**kwargs))
+        config = dataclasses.replace(scene.render.shade_config(mode, scene.material), device="cpu")
+        api = renderer.render(camera, lights, config)
         expected = np.floor(np.clip(linear_to_srgb(api.color), 0, 1) * 255 + 0.5)
         written = read_image(tmp_path / "renders" / f"{scene.cameras[0].name}_{mode}.png") * 255
         diff = np.abs(written - expected)
@@ -176,6 +174,7 @@ def test_every_bake_setting_and_the_size_override_invalidate_the_cached_maps(tmp
     the meshes' parameters; a rerun with another --bake-size bakes again at that size."""
     import dataclasses
 
+    from warpbump.config import BakeConfig
     from warpbump.render_scene import _bake_key
     from warpbump.scene import BakeSpec, MeshSpec
 
@@ -186,13 +185,21 @@ def test_every_bake_setting_and_the_size_override_invalidate_the_cached_maps(tmp
         "high": "low", "low": "high", "cage": "low", "height": 7, "front": 0.5, "rear": 0.5,
         "policy": "outermost", "high_normals": "face", "maps": ("height",), "padding": 2,
         "green": "dx", "tangent_basis": "averaged_tbn", "device": "cuda:0", "chunk_rows": 8,
-        "threads": 1, "bvh_constructor": "median", "bvh_leaf_size": 4,
+        "threads": 1, "bvh_constructor": "median", "bvh_leaf_size": 4, "samples": 4,
     }  # fmt: skip
-    for f in dataclasses.fields(BakeSpec):
-        value = getattr(scene.bake, f.name)
+    for f in dataclasses.fields(BakeSpec) + dataclasses.fields(BakeConfig):
+        if f.name == "config":
+            continue
+        in_config = f.name not in {g.name for g in dataclasses.fields(BakeSpec)}
+        value = getattr(scene.bake.config if in_config else scene.bake, f.name)
         new = changed[f.name] if f.name in changed else other[type(value)](value)
-        modified = dataclasses.replace(scene, bake=dataclasses.replace(scene.bake, **{f.name: new}))
-        assert _bake_key(modified, RunOptions()) != base, f.name
+        if in_config:
+            bake = dataclasses.replace(
+                scene.bake, config=dataclasses.replace(scene.bake.config, **{f.name: new})
+            )
+        else:
+            bake = dataclasses.replace(scene.bake, **{f.name: new})
+        assert _bake_key(dataclasses.replace(scene, bake=bake), RunOptions()) != base, f.name
     assert _bake_key(scene, RunOptions(bake_size=64)) != base
     assert _bake_key(scene, RunOptions(bake_size=64)) != _bake_key(scene, RunOptions(bake_size=96))
     low = scene.meshes["low"]
@@ -209,3 +216,18 @@ def test_every_bake_setting_and_the_size_override_invalidate_the_cached_maps(tmp
     assert bigger["maps"]["source"] == "bake"
     assert read_image(tmp_path / "maps" / "normal_tangent.png").shape == (48, 48, 3)
     assert run_scene(scene, dataclasses.replace(options, bake_size=48))["maps"]["source"] == "bake (reused)"
+
+
+def test_sinusoid_height_field_is_the_documented_formula(tmp_path):
+    """h = 0.5 + 0.5·sin(2π·pu·col/size)·cos(2π·pv·row/size), written out here, for unequal
+    periods (a transposed field would swap the waves across u and down v)."""
+    from warpbump.render_scene import height_field
+
+    path = tmp_path / "s.toml"
+    path.write_text(
+        '[meshes.m]\ngenerator = "plane"\n[maps]\nheight = "sinusoid"\nsize = 32\nperiods = [3, 1]\n'
+    )
+    h = height_field(load_scene(path).maps.height)
+    row, col = np.mgrid[:32, :32]
+    expected = 0.5 + 0.5 * np.sin(2 * np.pi * 3 * col / 32) * np.cos(2 * np.pi * 1 * row / 32)
+    np.testing.assert_allclose(h, expected, atol=1e-6)

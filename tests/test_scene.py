@@ -119,7 +119,7 @@ def test_engraved_box_and_folds_content():
 
 
 def test_defaults_are_filled(tmp_path):
-    from warpbump.shade import Camera, Light, ShadeConfig
+    from warpbump.config import Camera, Light, ShadeConfig
 
     s = load_scene(write(tmp_path, MINIMAL, "minimal.toml"))
     assert s.name == "minimal" and s.description == "" and s.version == 1
@@ -141,8 +141,7 @@ def test_defaults_are_filled(tmp_path):
         shade.specular,
         shade.shininess,
     )
-    kwargs = s.render.shade_kwargs("pom", material)
-    assert ShadeConfig(**kwargs) == dataclasses.replace(shade, mode="pom")
+    assert s.render.shade_config("pom", material) == dataclasses.replace(shade, mode="pom")
     (light,) = s.lights
     assert light.direction == Light().direction and light.position is None and light.color == Light().color
     (camera,) = s.cameras
@@ -156,7 +155,7 @@ def test_defaults_are_filled(tmp_path):
 
 
 def test_bake_defaults_are_bake_config_defaults(tmp_path):
-    from warpbump.bake import BakeConfig
+    from warpbump.config import BakeConfig
 
     text = """\
     [meshes.high]
@@ -168,7 +167,7 @@ def test_bake_defaults_are_bake_config_defaults(tmp_path):
     low = "low"
     """
     s = load_scene(write(tmp_path, text))
-    assert BakeConfig(**s.bake.config_kwargs()) == BakeConfig()
+    assert s.bake.config == BakeConfig()
     assert s.bake.cage is None and (s.bake.bit_depth, s.bake.dither) == (16, False)
     assert s.render.mesh == "low" and s.mesh.name == "low"
     assert s.meshes["high"].params == {"rings": 128, "segments": 256, "amplitude": 0.03, "frequency": 5}
@@ -188,7 +187,7 @@ def test_bake_settings_convert(tmp_path):
     tangent_basis = "averaged_tbn"
     front = 1
     """
-    b = load_scene(write(tmp_path, text)).bake
+    b = load_scene(write(tmp_path, text)).bake.config
     assert (
         b.padding is None and b.green is GreenConvention.DX and b.tangent_basis is TangentBasis.AVERAGED_TBN
     )
@@ -908,29 +907,23 @@ def test_json_schema_rejects_what_the_validator_rejects(change):
 # ------------------------------------------------------------------ mirrors of the Warp modules
 
 
-def test_specs_cover_every_setting_of_the_configs():
-    from warpbump.bake import BakeConfig
-    from warpbump.shade import ShadeConfig
+def test_tables_are_built_from_the_configs():
+    """[bake] and [render] take their keys, in order, and their defaults from the configs'
+    settings (plus the keys only a scene has)."""
+    import enum
 
-    bake_fields = {f.name for f in dataclasses.fields(sc.BakeSpec)}
-    assert bake_fields == {f.name for f in dataclasses.fields(BakeConfig)} | {
-        "high",
-        "low",
-        "cage",
-        "bit_depth",
-        "dither",
-    }
-    assert bake_fields == {f.name for f in sc._BAKE.fields}
-    render_fields = {f.name for f in dataclasses.fields(sc.RenderSpec)}
-    shade_fields = {f.name for f in dataclasses.fields(ShadeConfig)} - {
-        "mode",
-        "albedo",
-        "specular",
-        "shininess",
-    }
-    assert (
-        render_fields == shade_fields | {"mesh", "material", "modes"} == {f.name for f in sc._RENDER.fields}
-    )
+    from warpbump.config import BakeConfig, ShadeConfig, settings_of
+
+    for table, config, own in (
+        (sc._BAKE, BakeConfig, {"high", "low", "cage", "bit_depth", "dither"}),
+        (sc._RENDER, ShadeConfig, {"mesh", "material", "modes"}),
+    ):
+        keys = [f for f in table.fields if f.name not in own]
+        settings = [f for f in settings_of(config) if f.setting.scene]
+        assert [k.name for k in keys] == [f.name for f in settings]
+        for key, f in zip(keys, settings, strict=True):
+            default = f.default.value if isinstance(f.default, enum.Enum) else f.default
+            assert (key.default, key.doc, key.default_doc) == (default, f.setting.doc, f.setting.default_doc)
     assert {f.name for f in dataclasses.fields(sc.OutputSpec)} == {f.name for f in sc._OUTPUT.fields}
     assert {f.name for f in dataclasses.fields(sc.OrbitSpec)} == {f.name for f in sc._ORBIT.fields}
 

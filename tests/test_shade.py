@@ -16,10 +16,11 @@ import numpy as np
 import pytest
 
 from warpbump import procedural
+from warpbump.config import Camera, Light, ShadeConfig
 from warpbump.heightfield import demo_height_field
 from warpbump.report import compare, mode_errors
-from warpbump.shade import Camera, Light, Renderer, ShadeConfig, ShadingMode, SurfaceMaps
-from warpbump.types import InputError
+from warpbump.shade import Renderer, SurfaceMaps, camera_params
+from warpbump.types import InputError, ShadingMode
 
 PLANE = procedural.plane(2.0, 1)
 LIGHTS = [Light(direction=(0.5, -0.6, 0.7))]
@@ -96,7 +97,7 @@ def test_pom_exact_on_a_linear_ramp(device):
     cam = camera_at(40)
     img = r.render(cam, LIGHTS, ShadeConfig(mode="pom", steps_min=4, steps_max=8, mipmaps=False))
     # analytic: the plane z = scale·(u − 1) over the base plane (x = 2u − 1, y = 2v − 1)
-    params = cam.params()
+    params = camera_params(cam)
     eye = np.array([params.eye[i] for i in range(3)])
     uv, hit = img.uv, img.hit
     p = np.stack([2 * uv[..., 0] - 1, 2 * uv[..., 1] - 1, scale * (uv[..., 0] - 1)], -1)

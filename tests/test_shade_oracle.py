@@ -40,20 +40,14 @@ import numpy as np
 import pytest
 
 from warpbump import procedural
+from warpbump.config import Camera, Light, ShadeConfig
 from warpbump.displace import bilinear
 from warpbump.heightfield import demo_height_field, normals_from_height
 from warpbump.mesh import Mesh
 from warpbump.microsurface import displaced_micro_mesh
-from warpbump.shade import (
-    Camera,
-    Light,
-    Renderer,
-    ShadeConfig,
-    ShadingMode,
-    SurfaceMaps,
-    surface_derivatives,
-)
+from warpbump.shade import Renderer, SurfaceMaps, surface_derivatives
 from warpbump.tangents import compute_tangents
+from warpbump.types import ShadingMode
 
 # The height-field oracles (tests/ is on sys.path under pytest's default import mode; make sure).
 _HERE = os.path.dirname(os.path.abspath(__file__))
@@ -345,7 +339,7 @@ def o_surface_derivatives(p: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np
 
 @dataclass(frozen=True)
 class CameraOracle:
-    """`Camera.params()` as uploaded (float32), for `o_camera_rays`."""
+    """`camera_params(camera)` as uploaded (float32), for `o_camera_rays`."""
 
     eye: np.ndarray
     forward: np.ndarray

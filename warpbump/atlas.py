@@ -20,12 +20,10 @@ import numpy as np
 import warp as wp
 
 from . import _warp
+from .config import check_image_size
 from .kernels import raster
 from .mesh import Mesh
 from .types import MIN_UV_AREA, InputError
-
-SUPPORTED_SAMPLES = (1, 2, 4, 8)
-MAX_TEXELS = 16384 * 16384
 
 
 # ---------------------------------------------------------------------------------- charts
@@ -212,7 +210,7 @@ class UVRasterizer:
     """
 
     def __init__(self, mesh: Mesh, width: int, height: int, samples: int, device: str | None = None):
-        _check_size(width, height, samples)
+        check_image_size(width, height, samples)
         uv = mesh.require_uvs()
         if len(uv) and not np.abs(uv).max() < raster.MAX_FIXED_UV:
             raise InputError(
@@ -320,17 +318,6 @@ def rasterize_texels(
         overlap_face=arrays["other"].numpy(),
         samples=samples,
     )
-
-
-def _check_size(width: int, height: int, samples: int) -> None:
-    if not (isinstance(width, int | np.integer) and isinstance(height, int | np.integer)):
-        raise InputError(f"image size must be integers, got {width!r}×{height!r}")
-    if width < 1 or height < 1:
-        raise InputError(f"image size must be at least 1×1, got {width}×{height}")
-    if width * height > MAX_TEXELS:
-        raise InputError(f"image size {width}×{height} is larger than the supported 16384×16384")
-    if samples not in SUPPORTED_SAMPLES:
-        raise InputError(f"samples must be one of {SUPPORTED_SAMPLES} (an N×N grid), got {samples}")
 
 
 # ------------------------------------------------------------------------------- overlaps

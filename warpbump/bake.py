@@ -33,23 +33,20 @@ import warp as wp
 
 from . import _warp
 from ._transfer import download, upload, upload_many
-from .atlas import Dilation, UVRasterizer, _check_size, ensure_uvs
+from .atlas import Dilation, UVRasterizer, ensure_uvs
+from .config import BakeConfig
 from .kernels import bake as bake_kernels
 from .kernels import raster
 from .mesh import Mesh
 from .tangents import compute_tangents
 from .types import (
-    DEFAULT_MAPS,
     BakePolicy,
     BakePolicyId,
     GreenConvention,
     HighNormals,
     InputError,
-    MapName,
     TangentBasis,
-    check_bvh_options,
     kernel_id,
-    values,
 )
 
 # (constructor, leaf size) of the high mesh's BVH on CPU / CUDA. On an H100 (BENCHMARKS.md, BVH
@@ -77,59 +74,6 @@ CHUNK_BYTES_CUDA = 1 << 30
 CHUNK_BYTES_CPU = 1 << 26
 # Default search distances, as a fraction of the low mesh's bounding-box diagonal.
 DEFAULT_DISTANCE_FRACTION = 0.02
-
-
-@dataclass(frozen=True)
-class BakeConfig:
-    """Every setting of a bake. Distances are in mesh units; None means 'derive a default'.
-
-    Attributes:
-        size: image width in texels; height: image height (default: `size`).
-        samples: N of the N×N stratified sub-sample grid per texel (1, 2, 4 or 8).
-        front, rear: search distances along the low normal, outward and inward (default
-            2% of the low mesh's bounding-box diagonal each).
-        policy: "nearest" (the hit closest to the low surface, default) or "outermost" (the
-            first hit of a ray cast inward from the front offset).
-        ignore_backfaces: skip high faces that face away from the low normal.
-        closest_if_miss: where all rays miss, use the closest point of the high mesh (marked
-            in a separate fallback mask).
-        high_normals: "auto" (the file's normals, else smooth), "smooth" or "face".
-        maps: which maps to produce (`MapName` values).
-        padding: dilate maps by this many texels past chart borders; None = the whole image.
-        green: normal-map green convention used when encoding.
-        tangent_basis: tangent frame of the low mesh (MikkTSpace by default).
-        auto_uv: unwrap a low mesh without UVs with xatlas instead of refusing.
-        horizon_directions: azimuths of the horizon map (Sloan & Cohen use 8).
-        horizon_distance: how far the horizon search looks, in texels.
-        device: Warp device ("cpu", "cuda:0"); None = Warp's default.
-        chunk_rows: image rows per launch, rounded up to whole 8-row tiles (default: 8 launches
-            on CUDA, 8 per core on CPU). Results do not depend on it.
-        threads: CPU worker threads (default: the number of cores).
-        bvh_constructor, bvh_leaf_size: how the high mesh's BVH is built ("sah", "median",
-            "lbvh", "cubql"; primitives per leaf); default `DEFAULT_BVH` per device kind.
-    """
-
-    size: int = 2048
-    height: int | None = None
-    samples: int = 1
-    front: float | None = None
-    rear: float | None = None
-    policy: str = "nearest"
-    ignore_backfaces: bool = False
-    closest_if_miss: bool = False
-    high_normals: str = "auto"
-    maps: tuple[str, ...] = DEFAULT_MAPS
-    padding: int | None = 16
-    green: GreenConvention = GreenConvention.GL
-    tangent_basis: TangentBasis = TangentBasis.MIKKTSPACE
-    auto_uv: bool = False
-    horizon_directions: int = 8
-    horizon_distance: int = 32
-    device: str | None = None
-    chunk_rows: int | None = None
-    threads: int | None = None
-    bvh_constructor: str | None = None
-    bvh_leaf_size: int | None = None
 
 
 @dataclass(eq=False)
@@ -182,10 +126,7 @@ def bake(
         InputError: a bad setting, a low mesh without UVs (and no auto_uv), a cage of another
             topology, or an image too large for the device's memory.
     """
-    config = config or BakeConfig()
-    if config.height is not None and config.height < 1:
-        raise InputError(f"bake height must be at least 1 texel, got {config.height}")
-    _check_size(config.size, config.height or config.size, config.samples)
+    config = config or BakeConfig()  # validated when it was made
     t_start = time.perf_counter()
     low, atlas_info = ensure_uvs(low, auto_uv=config.auto_uv, resolution=config.size)
     width, height = config.size, config.height or config.size
@@ -446,21 +387,9 @@ def _search_distances(low: Mesh, config: BakeConfig) -> tuple[float, float]:
 
 
 def _check_config(config: BakeConfig, cage: Mesh | None, low: Mesh) -> tuple[str, ...]:
+    """The maps to bake, each once; raises InputError for a cage of another topology (the
+    config itself was checked when it was made)."""
     maps = tuple(dict.fromkeys(config.maps))
-    unknown = [m for m in maps if m not in values(MapName)]
-    if unknown:
-        raise InputError(f"unknown map {unknown[0]!r}; choose from {', '.join(values(MapName))}")
-    if not maps:
-        raise InputError("no maps requested")
-    if config.policy not in values(BakePolicy):
-        raise InputError(f"unknown ray policy {config.policy!r}; choose {' or '.join(values(BakePolicy))}")
-    if config.high_normals not in values(HighNormals):
-        raise InputError(f"high_normals must be one of {', '.join(values(HighNormals))}")
-    if config.padding is not None and config.padding < 0:
-        raise InputError(f"padding must be ≥ 0 texels, got {config.padding}")
-    check_bvh_options(config.bvh_constructor, config.bvh_leaf_size)
-    if config.horizon_directions < 1 or config.horizon_distance < 1:
-        raise InputError("horizon_directions and horizon_distance must be ≥ 1")
     if cage is not None and (cage.n_faces != low.n_faces or not np.array_equal(cage.faces, low.faces)):
         raise InputError(
             f"cage {cage.name!r} must have the low mesh's topology: {cage.n_faces} triangles / "

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import enum
 import json
 import math
 import signal
@@ -16,7 +17,8 @@ import threading
 import time
 from pathlib import Path
 
-from .types import BorderMode, GreenConvention, InputError, WarpbumpError
+from .config import BakeConfig, Kind, SettingField, ShadeConfig, settings_of
+from .types import BorderMode, GreenConvention, InputError, MapName, WarpbumpError, values
 
 EPILOG = """\
 conventions: UV (0,0) is the bottom-left of a texture, image row 0 is its top;
@@ -136,76 +138,13 @@ def build_parser() -> argparse.ArgumentParser:
     bk.add_argument("--high", required=True, help="high-poly mesh (source of detail)")
     bk.add_argument("--low", required=True, help="low-poly mesh with UVs (target)")
     bk.add_argument("--out", "-o", required=True, help="output directory")
-    bk.add_argument("--size", type=int, default=2048, help="texture width in texels (default 2048)")
-    bk.add_argument(
-        "--height-px",
-        type=int,
-        default=None,
-        dest="height_px",
-        help="texture height in texels (default: same as --size)",
-    )
-    bk.add_argument(
-        "--samples",
-        type=int,
-        default=1,
-        choices=(1, 2, 4, 8),
-        help="N: N×N stratified sub-samples per texel (default 1)",
-    )
-    bk.add_argument(
-        "--front",
-        type=float,
-        default=None,
-        help="search distance in front of the low surface, mesh units (default 2%% of the low "
-        "mesh's bounding-box diagonal)",
-    )
-    bk.add_argument(
-        "--rear", type=float, default=None, help="search distance behind the low surface (same default)"
-    )
     bk.add_argument(
         "--cage",
         default=None,
         help="cage mesh with the low mesh's topology: rays go from the cage towards the low surface",
     )
-    bk.add_argument(
-        "--policy",
-        choices=("nearest", "outermost"),
-        default="nearest",
-        help="which hit wins: nearest to the low surface (default) or outermost from the front offset",
-    )
-    bk.add_argument(
-        "--ignore-backfaces", action="store_true", help="skip high faces facing away from the low normal"
-    )
-    bk.add_argument(
-        "--closest-if-miss",
-        action="store_true",
-        help="where all rays miss, use the closest high surface point (marked in fallback.png)",
-    )
-    bk.add_argument(
-        "--high-normals",
-        choices=("auto", "smooth", "face"),
-        default="auto",
-        help="high-mesh normals: the file's if any, else smooth (auto, default); smooth; or face",
-    )
-    bk.add_argument(
-        "--maps",
-        nargs="+",
-        default=None,
-        metavar="MAP",
-        help="maps to bake: normal_tangent normal_object height coverage miss horizon "
-        "(default: all but horizon)",
-    )
-    bk.add_argument(
-        "--padding", default="16", help="dilate maps N texels past chart borders, or 'full' (default 16)"
-    )
-    bk.add_argument(
-        "--horizon-distance",
-        type=int,
-        default=None,
-        help="how far the horizon map looks, in texels (default 32; with --maps ... horizon)",
-    )
-    bk.add_argument("--auto-uv", action="store_true", help="unwrap a low mesh without UVs with xatlas")
+    _add_setting_flags(bk, BakeConfig)
     _add_normal_map_output_options(bk)
-    bk.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
     bk.add_argument("--quiet", "-q", action="store_true", help="no progress display")
 
     sh = sub.add_parser(
@@ -221,13 +160,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sh.add_argument("mesh", help="the low mesh (with UVs) the maps belong to")
     sh.add_argument("--maps", required=True, help="directory of maps, as written by 'warpbump bake'")
-    sh.add_argument(
-        "--mode",
-        default="normal",
-        choices=[m.value for m in _shading_modes()],
-        metavar="MODE",
-        help="mapping mode (default normal)",
-    )
     sh.add_argument("--out", "-o", required=True, help="output image (.png sRGB or .exr linear)")
     sh.add_argument(
         "--camera",
@@ -258,18 +190,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sh.add_argument("--albedo", default=None, help="albedo texture (PNG = sRGB, EXR = linear)")
     sh.add_argument(
-        "--shadows",
-        choices=("auto", "none", "hard", "soft"),
-        default="auto",
-        help="height-field self-shadows (auto: hard for displacement_raycast)",
-    )
-    sh.add_argument(
-        "--toksvig", action="store_true", help="variance-aware specular from the normal map's mips"
-    )
-    sh.add_argument(
         "--aovs", action="store_true", help="also write depth, normal, uv and shadow passes (EXR)"
     )
-    sh.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
+    _add_setting_flags(sh, ShadeConfig)
 
     ck = sub.add_parser(
         "check",
@@ -346,6 +269,51 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--bake-size", type=int, default=512, help="texture size of the bake (default 512)")
     demo.add_argument("--device", default=None, help="Warp device: cpu, cuda, cuda:0 (default: Warp's)")
     return parser
+
+
+def _add_setting_flags(parser: argparse.ArgumentParser, config: type) -> None:
+    """One flag per field of `config` that has one (`warpbump.config.Setting.flag`), with its
+    doc, choices and default as help. Every flag defaults to None, "not given": the command
+    passes only the given ones to `config`, whose own defaults stay the only ones."""
+    for f in settings_of(config):
+        if f.flag is None:
+            continue
+        s = f.setting
+        kw = {"dest": f.name, "default": None}
+        if f.type == "bool":
+            kw["action"] = "store_true"
+        elif s.kind == Kind.MAPS:
+            kw.update(nargs="+", metavar="MAP")
+        elif s.closed_set is not None:
+            kw["choices"] = values(s.closed_set)
+        elif s.kind is None:
+            kw["type"] = int if f.type.startswith("int") else float
+            if s.choices is not None:
+                kw["choices"] = s.choices
+        # (a padding, "full" or texels, and a device name are parsed by the command)
+        if s.metavar:
+            kw["metavar"] = s.metavar
+        parser.add_argument(f.flag, help=_flag_help(f).replace("%", "%%"), **kw)
+
+
+def _flag_help(f: SettingField) -> str:
+    s = f.setting
+    if f.type == "bool":
+        return s.doc
+    if s.kind == Kind.MAPS:
+        return f"{s.doc}: {' '.join(values(MapName))} (default: all but horizon)"
+    default = f.default.value if isinstance(f.default, enum.Enum) else f.default
+    return f"{s.doc} (default: {(s.default_doc or _flag_text(default)).replace('`', '')})"
+
+
+def _flag_text(value) -> str:
+    return str(value).lower() if isinstance(value, bool) else str(value)
+
+
+def _given_settings(args: argparse.Namespace, config: type) -> dict:
+    """The settings of `config` given on the command line (flags left out are None)."""
+    given = {f.name: getattr(args, f.name) for f in settings_of(config) if f.flag}
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in given.items() if v is not None}
 
 
 def _add_normal_map_output_options(parser: argparse.ArgumentParser) -> None:
@@ -566,34 +534,22 @@ def _size_arg(text: str) -> tuple[int, int]:
 
 
 def cmd_bake(args: argparse.Namespace) -> int:
-    from .bake import DEFAULT_MAPS, BakeConfig, bake
+    from .bake import bake
     from .io.files import check_output_directory
     from .io.maps import save_maps
     from .io.meshes import load_mesh
 
-    padding = None if str(args.padding).lower() == "full" else _int_arg("--padding", args.padding)
+    given = _given_settings(args, BakeConfig)
+    if args.padding is not None:
+        given["padding"] = (
+            None if str(args.padding).lower() == "full" else _int_arg("--padding", args.padding)
+        )
     if not str(args.out).strip():
         raise InputError("--out must name a directory")
     _check_png_options(args, None)
     if args.horizon_distance is not None and "horizon" not in (args.maps or ()):
         raise InputError("--horizon-distance applies to the horizon map: add --maps ... horizon")
-    config = BakeConfig(
-        size=args.size,
-        height=args.height_px,
-        samples=args.samples,
-        front=args.front,
-        rear=args.rear,
-        policy=args.policy,
-        ignore_backfaces=args.ignore_backfaces,
-        closest_if_miss=args.closest_if_miss,
-        high_normals=args.high_normals,
-        maps=tuple(args.maps) if args.maps else DEFAULT_MAPS,
-        padding=padding,
-        green=GreenConvention(args.green),
-        auto_uv=args.auto_uv,
-        device=args.device,
-        horizon_distance=32 if args.horizon_distance is None else args.horizon_distance,
-    )
+    config = BakeConfig(**given, green=GreenConvention(args.green))
     out = check_output_directory(args.out)  # before the bake, not after it
     high = load_mesh(args.high)
     low = load_mesh(args.low)
@@ -711,7 +667,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def _shading_modes():
-    from .shade import ShadingMode
+    from .types import ShadingMode
 
     return list(ShadingMode)
 
@@ -729,12 +685,14 @@ def _vec3_arg(name: str, text: str) -> tuple[float, float, float]:
 def cmd_shade(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from .config import Camera, Light, ShadeConfig
     from .encoding import linear_to_srgb
     from .io import images
     from .io.files import atomic_outputs, check_output_file
     from .io.maps import baked_for, load_maps
     from .io.meshes import load_mesh
-    from .shade import Camera, Light, ShadeConfig, ShadingMode, shade
+    from .shade import shade
+    from .types import ShadingMode
 
     out = Path(args.out)
     if args.ortho is not None and args.fov is not None:
@@ -781,9 +739,7 @@ def cmd_shade(args: argparse.Namespace) -> int:
         height=height,
         samples=args.samples,
     )
-    config = ShadeConfig(
-        mode=ShadingMode(args.mode), shadows=args.shadows, toksvig=args.toksvig, device=args.device
-    )
+    config = ShadeConfig(**_given_settings(args, ShadeConfig))
     if config.mode == ShadingMode.GROUND_TRUTH:  # tens of seconds on a CPU for a large map
         print("building the ground truth's displaced micro-mesh ...", file=sys.stderr, flush=True)
     image = shade(mesh, maps, camera, lights, config)
@@ -797,7 +753,7 @@ def cmd_shade(args: argparse.Namespace) -> int:
         for tmp, data in zip(temps, files, strict=True):
             images.write_image(tmp, data, **({"bit_depth": 8} if tmp.suffix.lower() == ".png" else {}))
     print(
-        f"{out}: {width}×{height} {args.mode} render in {1000 * image.info['seconds']:.1f} ms "
+        f"{out}: {width}×{height} {config.mode.value} render in {1000 * image.info['seconds']:.1f} ms "
         f"on {image.info['device']} ({image.info['device_name']})"
     )
     for note in image.info.get("notes", []):

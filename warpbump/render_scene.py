@@ -54,7 +54,8 @@ def run_scene(scene: Scene, options: RunOptions | None = None, progress: Progres
 
 
 def _run(scene: Scene, options: RunOptions, say: Progress, out: Path) -> dict:
-    from .shade import Light, Renderer
+    from .config import Light
+    from .shade import Renderer
 
     timings: dict[str, float] = {}
     report: dict = {
@@ -67,7 +68,7 @@ def _run(scene: Scene, options: RunOptions, say: Progress, out: Path) -> dict:
     unknown = [m for m in modes if m not in scene.render.modes and options.modes is None]
     if unknown:
         raise InputError(f"unknown modes {unknown}")
-    device = options.device or scene.render.device
+    device = options.device or scene.render.config.device
 
     t = time.perf_counter()
     meshes = {name: build_mesh(spec) for name, spec in scene.meshes.items()}
@@ -84,7 +85,10 @@ def _run(scene: Scene, options: RunOptions, say: Progress, out: Path) -> dict:
     if maps is not None and modes:
         t = time.perf_counter()
         renderer = Renderer(
-            meshes[scene.render.mesh], maps, device=device, micro_subdivision=scene.render.micro_subdivision
+            meshes[scene.render.mesh],
+            maps,
+            device=device,
+            micro_subdivision=scene.render.config.micro_subdivision,
         )
         report["renders"] = _render_all(scene, renderer, lights, modes, out, artefacts, options, renders, say)
         timings["render"] = time.perf_counter() - t
@@ -163,20 +167,19 @@ def _scene_maps(scene, meshes, out, options, device, say, ground_truth: bool):
             if cached == key:
                 say(f"reusing the bake in {maps_dir} (--force to bake again)")
                 return load_maps(maps_dir), {"source": "bake (reused)", "directory": str(maps_dir)}
-        from .bake import BakeConfig, bake
+        from .bake import bake
         from .io.maps import save_maps
 
-        kwargs = scene.bake.config_kwargs()
+        config = scene.bake.config
         if options.bake_size:
-            kwargs.update(size=options.bake_size, height=None)
+            config = dataclasses.replace(config, size=options.bake_size, height=None)
         if options.device:
-            kwargs["device"] = options.device
-        config = BakeConfig(**kwargs)
+            config = dataclasses.replace(config, device=options.device)
         if ground_truth:  # a bake too large for the ground truth's micro-mesh fails before baking
             from .microsurface import fitting_subdivision
 
             shape = (config.height or config.size, config.size)
-            fitting_subdivision(meshes[scene.render.mesh], shape, scene.render.micro_subdivision)
+            fitting_subdivision(meshes[scene.render.mesh], shape, scene.render.config.micro_subdivision)
         cage = meshes[scene.bake.cage] if scene.bake.cage else None
         say(f"baking {scene.bake.high} → {scene.bake.low} at {config.size}² × {config.samples**2} spp")
         result = bake(meshes[scene.bake.high], meshes[scene.bake.low], config, cage=cage)
@@ -232,7 +235,10 @@ def _scene_maps(scene, meshes, out, options, device, say, ground_truth: bool):
 def _bake_key(scene: Scene, options: RunOptions) -> str:
     """A digest of everything the bake depends on: its settings, its meshes (and their files'
     sizes and times) and the size override."""
-    parts = {"bake": dataclasses.asdict(scene.bake), "bake_size": options.bake_size}
+    spec = scene.bake  # the table's keys as a scene file has them (BakeSpec.config flattened)
+    table = {"high": spec.high, "low": spec.low, "cage": spec.cage, **dataclasses.asdict(spec.config)}
+    table.update(bit_depth=spec.bit_depth, dither=spec.dither)
+    parts = {"bake": table, "bake_size": options.bake_size}
     for name in (scene.bake.high, scene.bake.low, scene.bake.cage):
         if name:
             spec = scene.meshes[name]
@@ -245,10 +251,10 @@ def _bake_key(scene: Scene, options: RunOptions) -> str:
 
 # ----------------------------------------------------------------------------- render
 def _render_all(scene, renderer, lights, modes, out, artefacts, options, renders, say) -> list[dict]:
+    from .config import Camera
     from .encoding import linear_to_srgb
     from .io.files import make_directory
     from .io.images import write_image
-    from .shade import Camera, ShadeConfig, ShadingMode
 
     output = scene.output
     if options.size:
@@ -269,12 +275,9 @@ def _render_all(scene, renderer, lights, modes, out, artefacts, options, renders
             camera = Camera(**cam_kwargs)
             images = {}
             for mode in modes:
-                config = ShadeConfig(
-                    **{
-                        **scene.render.shade_kwargs(mode, material),
-                        "mode": ShadingMode(mode),
-                        "device": options.device or scene.render.device,
-                    }
+                config = dataclasses.replace(
+                    scene.render.shade_config(mode, material),
+                    device=options.device or scene.render.config.device,
                 )
                 img = renderer.render(camera, lights, config)
                 for note in img.info.get("notes", []):

@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .shade import Camera, Image, Light, Renderer, ShadeConfig, ShadingMode
+from .config import Camera, Light, ShadeConfig
+from .shade import Image, Renderer
+from .types import ShadingMode
 
 
 def compare(image: Image, reference: Image, texture_size: tuple[int, int]) -> dict:

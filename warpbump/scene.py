@@ -31,6 +31,7 @@ Running a scene is the runner's job; the `*_kwargs()` helpers give it the keywor
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import difflib
 import enum
 import json
@@ -50,20 +51,13 @@ except ModuleNotFoundError:  # Python 3.10
     except ModuleNotFoundError:
         tomllib = None  # type: ignore[assignment]
 
+from .config import BakeConfig, Kind, SettingField, ShadeConfig, settings_of
 from .io.meshes import MESH_EXTENSIONS, TRIANGULATIONS
 from .types import (
-    BVH_CONSTRUCTORS,
-    DEFAULT_MAPS,
     MODES,
-    BakePolicy,
-    GreenConvention,
-    HighNormals,
     InputError,
-    Interpolation,
     MapName,
     ShadingMode,
-    Shadows,
-    TangentBasis,
     values,
 )
 
@@ -177,40 +171,15 @@ class HeightSpec:
 
 @dataclass(frozen=True)
 class BakeSpec:
-    """``[bake]``: the meshes (names of ``[meshes]``) and every `warpbump.bake.BakeConfig` field
-    (same names; None = BakeConfig's derived default), plus how the maps are written."""
+    """``[bake]``: the meshes (names of ``[meshes]``), the `BakeConfig` (every field a key of
+    the table, same names; None = its derived default), and how the maps are written."""
 
     high: str
     low: str
     cage: str | None
-    size: int
-    height: int | None
-    samples: int
-    front: float | None
-    rear: float | None
-    policy: str
-    ignore_backfaces: bool
-    closest_if_miss: bool
-    high_normals: str
-    maps: tuple[str, ...]
-    padding: int | None
-    green: GreenConvention
-    tangent_basis: TangentBasis
-    auto_uv: bool
-    horizon_directions: int
-    horizon_distance: int
-    device: str | None
-    chunk_rows: int | None
-    threads: int | None
-    bvh_constructor: str | None
-    bvh_leaf_size: int | None
-    bit_depth: int
-    dither: bool
-
-    def config_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of `BakeConfig` (everything but high/low/cage/bit_depth/dither)."""
-        skip = {"high", "low", "cage", "bit_depth", "dither"}
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in skip}
+    config: BakeConfig = field(metadata={"flatten": True})
+    bit_depth: int = 16
+    dither: bool = False
 
 
 @dataclass(frozen=True)
@@ -333,38 +302,25 @@ class CameraSpec:
 @dataclass(frozen=True)
 class RenderSpec:
     """``[render]``: the mesh and material to shade, the modes (`ShadingMode` values, in order)
-    and every `warpbump.shade.ShadeConfig` setting except the per-mode ``mode`` and the
-    material's ``albedo``/``specular``/``shininess``."""
+    and the `ShadeConfig` of every setting a scene may give (all but the per-mode ``mode`` and
+    the material's ``albedo``/``specular``/``shininess``)."""
 
     mesh: str
     material: str
     modes: tuple[str, ...]
-    steps_min: int
-    steps_max: int
-    relief_linear: int
-    relief_binary: int
-    raycast_max_steps: int
-    interpolation: str
-    shadows: str
-    shadow_steps: int
-    softness: float
-    horizon_soft: float
-    toksvig: bool
-    mipmaps: bool
-    ambient: tuple[float, float, float]
-    background: tuple[float, float, float]
-    micro_subdivision: int
-    device: str | None
+    config: ShadeConfig = field(metadata={"flatten": True})
 
-    def shade_kwargs(self, mode: str, material: MaterialSpec) -> dict[str, Any]:
-        """Keyword arguments of `ShadeConfig` (``mode`` as its string: wrap it in `ShadingMode`).
-        With an albedo texture the constant albedo is (1, 1, 1): the texture is the colour."""
-        out = {
-            f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("mesh", "material", "modes")
-        }
+    def shade_config(self, mode: str, material: MaterialSpec) -> ShadeConfig:
+        """The renderer's settings for `mode` with `material`. With an albedo texture the constant
+        albedo is (1, 1, 1): the texture is the colour."""
         albedo = material.albedo if material.albedo is not None else (1.0, 1.0, 1.0)
-        out.update(mode=mode, albedo=albedo, specular=material.specular, shininess=material.shininess)
-        return out
+        return dataclasses.replace(
+            self.config,
+            mode=ShadingMode(mode),
+            albedo=albedo,
+            specular=material.specular,
+            shininess=material.shininess,
+        )
 
 
 @dataclass(frozen=True)
@@ -454,9 +410,18 @@ class Scene:
 
 def _jsonable(value):
     if is_dataclass(value) and not isinstance(value, type):
-        return {
-            f.name: _jsonable(getattr(value, f.name)) for f in fields(value) if not f.metadata.get("internal")
-        }
+        out = {}
+        for f in fields(value):
+            if f.metadata.get("internal"):
+                continue
+            if f.metadata.get("flatten"):  # a config's scene settings, as keys of the table
+                config = getattr(value, f.name)
+                out.update(
+                    (c.name, _jsonable(getattr(config, c.name))) for c in _scene_settings(type(config))
+                )
+            else:
+                out[f.name] = _jsonable(getattr(value, f.name))
+        return out
     if isinstance(value, enum.Enum):
         return value.value
     if isinstance(value, Path):
@@ -1267,6 +1232,55 @@ def _positive(name, default, doc, **kw) -> _Field:
     return _Field(name, _Number(0, lo_open=True, **kw), default, doc)
 
 
+def _scene_settings(config: type) -> tuple[SettingField, ...]:
+    return tuple(f for f in settings_of(config) if f.setting.scene)
+
+
+def _setting_type(f: SettingField) -> _Type:
+    """The scene format's type of a config field, from its `Setting`."""
+    s = f.setting
+    if s.kind == Kind.DEVICE:
+        return _DEVICE
+    if s.kind == Kind.MAPS:
+        return _List(_String(values(MapName)), min_items=1)
+    if s.kind == Kind.PADDING:
+        return _Either(_int(0), _String(("full",)), convert=lambda v: None if v == "full" else v)
+    if s.kind == Kind.COLOR:
+        return _COLOR
+    if s.closed_set is not None:
+        return _String(values(s.closed_set))
+    if f.type == "bool":
+        return _Bool()
+    if s.choices is not None and all(isinstance(c, str) for c in s.choices):
+        return _String(s.choices)
+    return _Number(s.lo, s.hi, lo_open=s.lo_open, integer=f.type.startswith("int"), choices=s.choices)
+
+
+def _config_fields(config: type) -> tuple[_Field, ...]:
+    """The keys of a table that sets the fields of `config` (a `warpbump.config` class)."""
+    return tuple(
+        _Field(
+            f.name,
+            _setting_type(f),
+            f.default.value if isinstance(f.default, enum.Enum) else f.default,
+            f.setting.doc,
+            f.setting.default_doc,
+        )
+        for f in _scene_settings(config)
+    )
+
+
+def _config(config: type, checked: Mapping[str, Any]):
+    """`config` built from a table's checked values (closed sets as their enum members)."""
+    kwargs = {}
+    for f in _scene_settings(config):
+        value = checked[f.name]
+        if isinstance(f.default, enum.Enum) and value is not None:
+            value = type(f.default)(value)
+        kwargs[f.name] = value
+    return config(**kwargs)
+
+
 # ------------------------------------------------------------------ the format: meshes
 
 
@@ -1486,11 +1500,12 @@ def _height_variants(extra: tuple[_Field, ...], scale: _Field = _SCALE) -> tuple
 
 def _build_bake(values, variant, at):
     return BakeSpec(
-        **{
-            **values,
-            "green": GreenConvention(values["green"]),
-            "tangent_basis": TangentBasis(values["tangent_basis"]),
-        }
+        values["high"],
+        values["low"],
+        values["cage"],
+        _config(BakeConfig, values),
+        values["bit_depth"],
+        values["dither"],
     )
 
 
@@ -1499,64 +1514,7 @@ _BAKE = _Table(
         _Field("high", _NAME, REQUIRED, "the high-poly mesh (a name under [meshes])"),
         _Field("low", _NAME, REQUIRED, "the low-poly mesh whose UV atlas receives the maps"),
         _Field("cage", _NAME, None, "a cage mesh with the low mesh's topology; rays go cage → low"),
-        _Field("size", _int(1, 16384), 2048, "image width in texels"),
-        _Field("height", _int(1, 16384), None, "image height in texels", "`size`"),
-        _Field("samples", _int(choices=(1, 2, 4, 8)), 1, "N of the N×N sub-samples per texel"),
-        _Field(
-            "front",
-            _Number(0, lo_open=True),
-            None,
-            "search distance outward, mesh units",
-            "2 % of the low bbox diagonal",
-        ),
-        _Field(
-            "rear",
-            _Number(0, lo_open=True),
-            None,
-            "search distance inward, mesh units",
-            "2 % of the low bbox diagonal",
-        ),
-        _Field(
-            "policy",
-            _String(values(BakePolicy)),
-            "nearest",
-            "which hit: nearest the low surface, or outermost",
-        ),
-        _Field("ignore_backfaces", _Bool(), False, "skip high faces that face away from the low normal"),
-        _Field("closest_if_miss", _Bool(), False, "where every ray misses, use the closest high point"),
-        _Field("high_normals", _String(values(HighNormals)), "auto", "auto: the file's normals, else smooth"),
-        _Field("maps", _List(_String(values(MapName)), min_items=1), DEFAULT_MAPS, "the maps to bake"),
-        _Field(
-            "padding",
-            _Either(_int(0), _String(("full",)), convert=lambda v: None if v == "full" else v),
-            16,
-            'dilation past chart borders in texels, or "full" (the whole image)',
-        ),
-        _Field(
-            "green", _String(tuple(g.value for g in GreenConvention)), "gl", "normal-map green convention"
-        ),
-        _Field(
-            "tangent_basis",
-            _String(tuple(b.value for b in TangentBasis)),
-            "mikktspace",
-            "the low mesh's tangent frame",
-        ),
-        _Field("auto_uv", _Bool(), False, "unwrap a low mesh without UVs (xatlas) instead of refusing"),
-        _Field("horizon_directions", _int(1, 64), 8, "azimuths of the horizon map"),
-        _Field("horizon_distance", _int(1, 4096), 32, "how far the horizon search looks, texels"),
-        _Field("device", _DEVICE, None, "Warp device of the bake", "Warp's default"),
-        _Field(
-            "chunk_rows", _int(1), None, "image rows per launch (whole 8-row tiles)", "8 launches per worker"
-        ),
-        _Field("threads", _int(1, 1024), None, "CPU worker threads", "the number of cores"),
-        _Field(
-            "bvh_constructor",
-            _String(BVH_CONSTRUCTORS),
-            None,
-            "how the high mesh's BVH is built",
-            "sah on CPU, lbvh on CUDA",
-        ),
-        _Field("bvh_leaf_size", _int(1, 64), None, "triangles per BVH leaf", "4"),
+        *_config_fields(BakeConfig),
         _Field("bit_depth", _int(choices=(8, 16)), 16, "PNG bit depth of the written normal maps"),
         _Field("dither", _Bool(), False, "dither the written 8-bit maps"),
     ),
@@ -1800,31 +1758,7 @@ _RENDER = _Table(
             '"all" or a list of shading modes, rendered in that order',
             '`["normal"]` with [bake] or [maps], else `[]`',
         ),
-        _Field("steps_min", _int(1, 4096), 8, "fewest layers of steep parallax / POM"),
-        _Field("steps_max", _int(1, 4096), 32, "most layers of steep parallax / POM (≥ steps_min)"),
-        _Field("relief_linear", _int(1, 4096), 16, "linear steps of relief mapping"),
-        _Field("relief_binary", _int(0, 64), 6, "binary refinement steps of relief mapping"),
-        _Field("raycast_max_steps", _int(1, 65536), 512, "most texel steps of displacement_raycast"),
-        _Field("interpolation", _String(values(Interpolation)), "linear", "heights of displacement_raycast"),
-        _Field(
-            "shadows",
-            _String(values(Shadows)),
-            "auto",
-            "self-shadows; auto = hard for displacement_raycast only",
-        ),
-        _Field("shadow_steps", _int(1, 4096), 32, "steps of a height-field shadow ray"),
-        _Field("softness", _Number(0), 4.0, "penumbra of soft shadows"),
-        _Field(
-            "horizon_soft", _Number(0, math.pi / 2), 0.0, "radians of penumbra of horizon shadows (0 = hard)"
-        ),
-        _Field("toksvig", _Bool(), False, "Toksvig specular anti-aliasing"),
-        _Field("mipmaps", _Bool(), True, "trilinear mip-mapped texture reads"),
-        _Field("ambient", _COLOR, (0.08, 0.08, 0.08), "ambient light, linear RGB"),
-        _Field("background", _COLOR, (0.0, 0.0, 0.0), "colour where nothing is hit, linear RGB"),
-        _Field(
-            "micro_subdivision", _int(1, 16), 2, "ground truth: micro-mesh vertices per texel along u and v"
-        ),
-        _Field("device", _DEVICE, None, "Warp device of the renderer", "Warp's default"),
+        *_config_fields(ShadeConfig),
     ),
     validate=_check_render,
     doc="What to shade and how (`warpbump.shade.ShadeConfig`); every mode is rendered from every "
@@ -2026,12 +1960,12 @@ def _assemble(v: dict, file: Path, ctx: _Context) -> Scene:
         modes = ("normal",) if has_maps else ()
     if modes and not has_maps:
         fail(("render", "modes"), "shading needs maps: add [bake] or [maps], or set modes = []")
-    if bake is not None and modes and "height" not in bake.maps:
+    if bake is not None and modes and "height" not in bake.config.maps:
         fail(("bake", "maps"), 'shading reads the "height" map: add it (or set render.modes = [])')
     for k, mode in enumerate(modes):
         where = ("render", "modes", k)
         for needed in _mode_maps(mode):
-            if bake is not None and needed not in bake.maps:
+            if bake is not None and needed not in bake.config.maps:
                 fail(where, f'mode "{mode}" needs the "{needed}" map: add it to bake.maps')
             if maps is not None and maps.directory is not None and needed != "height":
                 pattern = _MAP_FILES[needed]
@@ -2123,7 +2057,7 @@ def _assemble(v: dict, file: Path, ctx: _Context) -> Scene:
         if not ok:
             fail(("output", "artefacts", k), f'"{artefact}" is impossible: {why}')
 
-    render = RenderSpec(**{**render_values, "mesh": mesh, "modes": tuple(modes)})
+    render = RenderSpec(mesh, render_values["material"], tuple(modes), _config(ShadeConfig, render_values))
     return Scene(
         path=file,
         name=name,

@@ -19,6 +19,7 @@ import numpy as np
 import warp as wp
 
 from . import _warp
+from .config import Camera, Light, ShadeConfig
 from .kernels import camera as camera_kernels
 from .kernels import heightmodes
 from .kernels import shade as shade_kernels
@@ -44,81 +45,30 @@ MAX_MICRO_FACES = DEFAULT_MAX_FACES
 micro-mesh vertices per texel than `ShadeConfig.micro_subdivision` asks (and a note says so)."""
 
 
-MAX_IMAGE_SIDE = 16384
+def camera_params(camera: Camera) -> camera_kernels.CameraParams:
+    """The device struct of `camera` (float32; raises InputError for an impossible camera)."""
+    eye, forward, right, up = camera.frame()
+    p = camera_kernels.CameraParams()
+    p.eye, p.forward, p.right, p.up = (wp.vec3(*map(float, v)) for v in (eye, forward, right, up))
+    p.tan_half_fov = math.tan(math.radians(camera.fov) / 2)
+    p.ortho_half_height = camera.ortho_height / 2
+    p.orthographic = int(camera.orthographic)
+    p.width, p.height = int(camera.width), int(camera.height)
+    return p
 
 
-@dataclass(frozen=True)
-class Camera:
-    """A look-at camera.
-
-    Attributes:
-        position, target: eye and look-at point, world units.
-        up: world up direction (Z up by default, as in Blender).
-        fov: vertical field of view in degrees (perspective).
-        orthographic: parallel projection; `ortho_height` is then the film height in world units.
-        width, height: image size in pixels; samples: n of the n×n sub-pixel grid.
-    """
-
-    position: tuple[float, float, float] = (0.0, -2.0, 2.0)
-    target: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    fov: float = 40.0
-    orthographic: bool = False
-    ortho_height: float = 2.0
-    width: int = 512
-    height: int = 512
-    samples: int = 1
-
-    def params(self) -> camera_kernels.CameraParams:
-        eye = np.asarray(self.position, dtype=np.float64)
-        forward = np.asarray(self.target, dtype=np.float64) - eye
-        if not np.all(np.isfinite(forward)) or np.linalg.norm(forward) == 0:
-            raise InputError("camera position and target must differ")
-        forward /= np.linalg.norm(forward)
-        right = np.cross(forward, np.asarray(self.up, dtype=np.float64))
-        if np.linalg.norm(right) < 1e-9:
-            raise InputError("camera up vector is parallel to the viewing direction")
-        right /= np.linalg.norm(right)
-        up = np.cross(right, forward)
-        if self.width < 1 or self.height < 1 or self.samples < 1:
-            raise InputError("camera width, height and samples must be ≥ 1")
-        if self.width > MAX_IMAGE_SIDE or self.height > MAX_IMAGE_SIDE or self.samples > 16:
-            raise InputError(
-                f"images are limited to {MAX_IMAGE_SIDE}×{MAX_IMAGE_SIDE} pixels and 16×16 samples "
-                f"per pixel, got {self.width}×{self.height} × {self.samples}²"
-            )
-        if self.orthographic and not (math.isfinite(self.ortho_height) and self.ortho_height > 0):
-            raise InputError(f"orthographic film height must be > 0 mesh units, got {self.ortho_height}")
-        if not self.orthographic and not 0 < self.fov < 180:
-            raise InputError(f"field of view must be in (0, 180) degrees, got {self.fov}")
-        p = camera_kernels.CameraParams()
-        p.eye, p.forward, p.right, p.up = (wp.vec3(*map(float, v)) for v in (eye, forward, right, up))
-        p.tan_half_fov = math.tan(math.radians(self.fov) / 2)
-        p.ortho_half_height = self.ortho_height / 2
-        p.orthographic = int(self.orthographic)
-        p.width, p.height = int(self.width), int(self.height)
-        return p
-
-
-@dataclass(frozen=True)
-class Light:
-    """A directional light (`direction` points towards the light) or a point light (`position`)."""
-
-    direction: tuple[float, float, float] | None = (0.5, -0.3, 1.0)
-    position: tuple[float, float, float] | None = None
-    color: tuple[float, float, float] = (1.0, 1.0, 1.0)
-
-    def struct(self) -> shade_kernels.Light:
-        s = shade_kernels.Light()
-        if self.position is not None:
-            s.kind, s.vector = 1, wp.vec3(*map(float, self.position))
-        else:
-            d = np.asarray(self.direction, dtype=np.float64)
-            if np.linalg.norm(d) == 0:
-                raise InputError("light direction must not be zero")
-            s.kind, s.vector = 0, wp.vec3(*map(float, d / np.linalg.norm(d)))
-        s.color = wp.vec3(*map(float, self.color))
-        return s
+def light_struct(light: Light) -> shade_kernels.Light:
+    """The device struct of `light` (a unit direction, or a position)."""
+    s = shade_kernels.Light()
+    if light.position is not None:
+        s.kind, s.vector = 1, wp.vec3(*map(float, light.position))
+    else:
+        d = np.asarray(light.direction, dtype=np.float64)
+        if np.linalg.norm(d) == 0:
+            raise InputError("light direction must not be zero")
+        s.kind, s.vector = 0, wp.vec3(*map(float, d / np.linalg.norm(d)))
+    s.color = wp.vec3(*map(float, light.color))
+    return s
 
 
 @dataclass(eq=False)
@@ -223,34 +173,6 @@ class SurfaceMaps:
         )
 
 
-@dataclass(frozen=True)
-class ShadeConfig:
-    """Renderer settings; the parameter defaults follow the research notes (§7)."""
-
-    mode: ShadingMode = ShadingMode.NORMAL
-    steps_min: int = 8
-    steps_max: int = 32
-    relief_linear: int = 16
-    relief_binary: int = 6
-    raycast_max_steps: int = 512
-    interpolation: str = "linear"  # displacement_raycast: "linear" or "constant"
-    shadows: str = "auto"  # "none", "hard", "soft"; auto = hard for displacement_raycast only
-    shadow_steps: int = 32
-    softness: float = 4.0
-    horizon_soft: float = 0.0  # radians of penumbra for horizon shadows (0 = hard)
-    toksvig: bool = False
-    mipmaps: bool = True
-    ambient: tuple[float, float, float] = (0.08, 0.08, 0.08)
-    albedo: tuple[float, float, float] = (0.8, 0.8, 0.8)
-    specular: float = 0.25
-    shininess: float = 48.0
-    background: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    # ground truth: micro-mesh vertices per texel along u and v; 2 keeps the triangulated mesh
-    # within the error of the modes it judges (1 = one vertex per texel corner is visibly coarser)
-    micro_subdivision: int = 2
-    device: str | None = None
-
-
 @dataclass(eq=False)
 class Image:
     """A render: colour plus AOVs, (H, W[, C]) float32, row 0 at the top.
@@ -344,9 +266,9 @@ class Renderer:
         if not lights:
             raise InputError("at least one light is needed")
         dev = self.device
-        cam = camera.params()
+        cam = camera_params(camera)
         params = _params(config, camera.samples, mode, self.maps.albedo is not None)
-        light_arr = wp.array([light.struct() for light in lights], dtype=shade_kernels.Light, device=dev)
+        light_arr = wp.array([light_struct(light) for light in lights], dtype=shade_kernels.Light, device=dev)
         shape = (camera.height, camera.width)
         out = [wp.empty(shape, dtype=t, device=dev) for t in (wp.vec3, float, wp.vec3, wp.vec2, float)]
         if mode == ShadingMode.GROUND_TRUTH:
@@ -504,15 +426,9 @@ _MAP_SOURCES = {
 def _params(
     config: ShadeConfig, samples: int, mode: ShadingMode, has_albedo: bool
 ) -> shade_kernels.ShadeParams:
-    if config.interpolation not in values(Interpolation):
-        raise InputError("interpolation must be 'linear' or 'constant'")
     shadows = config.shadows
     if shadows == Shadows.AUTO:
         shadows = Shadows.HARD if mode == ShadingMode.DISPLACEMENT_RAYCAST else Shadows.NONE
-    if shadows not in values(Shadows):
-        raise InputError("shadows must be one of none, hard, soft, auto")
-    if config.steps_min < 1 or config.steps_max < config.steps_min:
-        raise InputError("need 1 ≤ steps_min ≤ steps_max")
     p = shade_kernels.ShadeParams()
     if mode != ShadingMode.GROUND_TRUTH:  # it has a kernel of its own, which reads no mode id
         p.mode = kernel_id(ShadingModeId, mode)

@@ -20,7 +20,7 @@ Usage::
         hit = wbk.pom_search(hf, uv0[i], ray_uvz, 8, 32)
         ...
 
-Host-side helpers fill the structs: `warpbump.shade.Camera.params()` → `CameraParams`,
+Host-side helpers fill the structs: `warpbump.shade.camera_params(camera)` → `CameraParams`,
 `warpbump.shade.Light.struct()` → `Light`, `warpbump.textures.build_mip_texture(...).struct` →
 `MipTexture`, `warpbump.textures.build_max_mip(...).attach(hf)` → a `HeightField`'s maximum
 mip-map, `warpbump.tangents.compute_tangents` (per-corner MikkTSpace tangents) and
@@ -208,7 +208,7 @@ CONVENTIONS.md for the ray formula.
 ``CameraParams`` (struct)
     ``eye``, ``forward``, ``right``, ``up`` (world, unit), ``tan_half_fov``,
     ``ortho_half_height`` (world units), ``orthographic``, ``width``, ``height`` (pixels).
-    Fill with `warpbump.shade.Camera(...).params()`.
+    Fill with `warpbump.shade.camera_params(Camera(...))`.
 ``camera_ray(cam: CameraParams, px: float, py: float) -> Ray``
     Primary ray through film point (px, py) (pixel units, row 0 top): a struct with
     ``origin`` (world) and unit ``direction``.

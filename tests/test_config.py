@@ -1,0 +1,61 @@
+"""`warpbump.config`: settings validated where they are made, closed sets normalised, and the
+CLI flags built from the same settings as the scene tables."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from warpbump.cli import build_parser
+from warpbump.config import BakeConfig, Camera, Light, ShadeConfig, settings_of
+from warpbump.types import GreenConvention, InputError, ShadingMode
+
+
+@pytest.mark.parametrize(
+    ("make", "fragment"),
+    [
+        (lambda: BakeConfig(size=0), "at least 1×1"),
+        (lambda: BakeConfig(samples=3), "samples"),
+        (lambda: BakeConfig(front=0.0), "search distance front must be > 0"),
+        (lambda: BakeConfig(rear=float("nan")), "search distance rear"),
+        (lambda: BakeConfig(policy="closest"), "policy must be one of nearest, outermost"),
+        (lambda: BakeConfig(high_normals="vertex"), "high_normals must be one of auto, smooth, face"),
+        (lambda: BakeConfig(maps=("normals",)), "unknown map 'normals'"),
+        (lambda: BakeConfig(maps=()), "no maps"),
+        (lambda: BakeConfig(padding=-1), "padding must be ≥ 0"),
+        (lambda: BakeConfig(horizon_distance=0), "horizon_distance"),
+        (lambda: BakeConfig(threads=0), "threads must be ≥ 1"),
+        (lambda: BakeConfig(green="opengl"), "green must be one of gl, dx"),
+        (lambda: ShadeConfig(mode="cone"), "mode must be one of flat, smooth"),
+        (lambda: ShadeConfig(steps_min=9, steps_max=8), "steps_min ≤ steps_max"),
+        (lambda: ShadeConfig(horizon_soft=2.0), "horizon_soft must be ≤ 1.5708"),
+        (lambda: ShadeConfig(ambient=(0.1, -0.1, 0.1)), "ambient must be three numbers ≥ 0"),
+        (lambda: ShadeConfig(toksvig=1), "toksvig must be true or false"),
+        (lambda: Camera(position=(1, 1, 1), target=(1, 1, 1)), "position and target must differ"),
+        (lambda: Camera(width=0), "width, height and samples"),
+        (lambda: Light(direction=(0, 0, 0)), "light direction must not be zero"),
+    ],
+)
+def test_bad_settings_are_refused_where_they_are_made(make, fragment):
+    with pytest.raises(InputError, match=fragment.replace("(", r"\(").replace(")", r"\)")):
+        make()
+
+
+def test_closed_sets_are_normalised_to_their_members():
+    assert ShadeConfig(mode="pom") == ShadeConfig(mode=ShadingMode.POM)
+    assert ShadeConfig(mode="pom").mode is ShadingMode.POM
+    assert BakeConfig(green="dx").green is GreenConvention.DX
+    assert dataclasses.replace(BakeConfig(), green="dx") == BakeConfig(green=GreenConvention.DX)
+
+
+@pytest.mark.parametrize(("command", "config"), [("bake", BakeConfig), ("shade", ShadeConfig)])
+def test_every_flagged_setting_is_a_flag_of_its_command(command, config):
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command").choices[command]
+    flags = {s for action in sub._actions for s in action.option_strings}
+    for f in settings_of(config):
+        if f.flag is not None:
+            assert f.flag in flags, f.name
+            action = next(a for a in sub._actions if f.flag in a.option_strings)
+            assert action.dest == f.name and action.default is None  # None: the config's default
