@@ -35,15 +35,15 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
-from warpbump import procedural
+from warpbump.baking.height_normals import demo_height_field
 from warpbump.config import Camera, Light, ShadeConfig
 from warpbump.encoding import linear_to_srgb
-from warpbump.heightfield import demo_height_field
+from warpbump.geometry import procedural
+from warpbump.geometry.mesh import Mesh
+from warpbump.geometry.tangents import compute_tangents
 from warpbump.io.images import write_image
 from warpbump.kernels import api as wbk
-from warpbump.mesh import Mesh
-from warpbump.shade import SurfaceMaps, camera_params, light_struct, surface_derivatives
-from warpbump.tangents import compute_tangents
+from warpbump.shading.renderer import SurfaceMaps, camera_params, light_struct, surface_derivatives
 from warpbump.types import ShadingMode
 
 # warpbump's device functions are forward-only; skipping adjoints also halves the compile time.

@@ -28,7 +28,7 @@ What is measured (every number after a warm-up, so kernel compilation is exclude
   through the CUDA driver); on CPU not measured.
 
 Output: one JSON object per line on stdout; with --out DIR also DIR/bench_all.jsonl and
-DIR/bench_all.md (the tables for BENCHMARKS.md).
+DIR/bench_all.md (the tables for docs/benchmarks/history.md).
 """
 
 from __future__ import annotations
@@ -50,12 +50,13 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 import warp as wp
 
-import warpbump.bake as bake_module
-from warpbump import _warp, procedural
-from warpbump.atlas import UVRasterizer
-from warpbump.bake import _low_arrays, bake, high_mesh_bvh
+import warpbump.baking.baker as bake_module
+from warpbump.baking.baker import _low_arrays, bake, high_mesh_bvh
 from warpbump.config import BakeConfig
+from warpbump.geometry import procedural
+from warpbump.geometry.atlas import UVRasterizer
 from warpbump.kernels import bake as bake_kernels
+from warpbump.runtime.device import init_warp, resolve_device
 
 wp.set_module_options({"enable_backward": False})
 
@@ -524,9 +525,9 @@ def brick_scene(width: int, height: int, res: int, device):
     """The shading benchmark's scene: the built-in brick height field (res², scale 0.08) on a
     2×2 plane, a camera at 30° elevation filling most of a width×height frame, one directional
     light. Returns (renderer, camera, lights)."""
+    from warpbump.baking.height_normals import demo_height_field
     from warpbump.config import Camera, Light
-    from warpbump.heightfield import demo_height_field
-    from warpbump.shade import Renderer, SurfaceMaps
+    from warpbump.shading.renderer import Renderer, SurfaceMaps
 
     device = None if device is None else str(device)
     maps = SurfaceMaps.from_height(
@@ -571,7 +572,7 @@ def bench_shade(dev, sizes, report: Report, peak: PeakMemory, repeat: int) -> No
 def bench_intersect(dev, highs, report: Report, peak: PeakMemory, repeat: int) -> None:
     """The whole check with the device's default pair search, then the other search on the same
     meshes (the side-by-side behind `intersect.DEFAULT_PAIR_SEARCH`)."""
-    from warpbump.intersect import DEFAULT_PAIR_SEARCH, PAIR_SEARCHES, check_self_intersections
+    from warpbump.displacement.intersect import DEFAULT_PAIR_SEARCH, PAIR_SEARCHES, check_self_intersections
 
     default = DEFAULT_PAIR_SEARCH["cuda" if dev.is_cuda else "cpu"]
     searches = [default] + [s for s in PAIR_SEARCHES if s != default]
@@ -757,8 +758,8 @@ def main() -> None:
     ap.add_argument("--high-rings", type=int, nargs="*", default=None, help="override the high meshes' rings")
     args = ap.parse_args()
 
-    _warp.init()
-    dev = _warp.resolve_device(args.device)
+    init_warp()
+    dev = resolve_device(args.device)
     sizes = dict(QUICK if args.quick else FULL)
     if args.bake_size:
         sizes["bake_size"] = args.bake_size

@@ -38,8 +38,14 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 import warp as wp
 
-from warpbump import _warp, procedural
-from warpbump.intersect import BVH_CONSTRUCTORS, PAIR_SEARCHES, check_self_intersections, predict_folds
+from warpbump.displacement.intersect import (
+    BVH_CONSTRUCTORS,
+    PAIR_SEARCHES,
+    check_self_intersections,
+    predict_folds,
+)
+from warpbump.geometry import procedural
+from warpbump.runtime.device import init_warp, resolve_device
 from warpbump.types import InputError
 
 
@@ -74,8 +80,8 @@ def main() -> None:
     ap.add_argument("--no-predict", action="store_true", help="skip the predict_folds timing")
     args = ap.parse_args()
 
-    _warp.init()
-    device = _warp.resolve_device(args.device)
+    init_warp()
+    device = resolve_device(args.device)
     common = {
         "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
         "device": str(device),

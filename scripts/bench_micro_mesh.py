@@ -24,10 +24,10 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 import numpy as np
 
-from warpbump import procedural
-from warpbump.displace import displace
-from warpbump.microsurface import displaced_micro_mesh
-from warpbump.tessellate import tessellate
+from warpbump.displacement.displace import displace
+from warpbump.geometry import procedural
+from warpbump.geometry.tessellate import tessellate
+from warpbump.shading.ground_truth import displaced_micro_mesh
 
 
 def height_map(size: int) -> np.ndarray:

@@ -21,13 +21,13 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from warpbump import procedural
+from warpbump.baking.height_normals import demo_height_field
 from warpbump.config import Camera, Light, ShadeConfig
 from warpbump.encoding import linear_to_srgb
-from warpbump.heightfield import demo_height_field
+from warpbump.geometry import procedural
 from warpbump.io.sheets import heat_map, write_sheet
-from warpbump.report import markdown_table, mode_errors
-from warpbump.shade import Renderer, SurfaceMaps
+from warpbump.shading.compare import markdown_table, mode_errors
+from warpbump.shading.renderer import Renderer, SurfaceMaps
 
 
 def scenes(res: int) -> dict[str, np.ndarray]:

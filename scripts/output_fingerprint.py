@@ -115,7 +115,8 @@ def main(argv=None) -> int:
 
 def _make_meshes(folder: Path) -> None:
     """A bumpy sphere (high) and a mirrored-UV sphere (low), written as OBJ."""
-    from warpbump import procedural, save_mesh
+    from warpbump import save_mesh
+    from warpbump.geometry import procedural
 
     save_mesh(
         procedural.bumpy_sphere(rings=48, segments=96, amplitude=0.04, frequency=5), folder / "high.obj"

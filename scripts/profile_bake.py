@@ -1,7 +1,7 @@
 """Where the bake's device time goes: each bake kernel, launched once over a whole 4096² image,
 next to bare-ray kernels that isolate one cost at a time (output writes, origin gathers, ray
 order), with each kernel's registers per thread. A diagnostic companion to `bench_all.py` (whose
-numbers are the ones BENCHMARKS.md reports); warp + numpy only, procedural inputs.
+numbers are the ones docs/benchmarks/history.md reports); warp + numpy only, procedural inputs.
 
     python scripts/profile_bake.py --device cuda:0 [--size 4096] [--grid 4] [--rings 512]
 
@@ -25,13 +25,15 @@ sys.path.insert(0, os.path.dirname(__file__))
 import warp as wp
 from bench_all import FRONT, REAR, bake_rays, bare_rays_part_kernel, best_time
 
-import warpbump.bake as bake_module
-from warpbump import _transfer, _warp, procedural
-from warpbump.atlas import UVRasterizer
-from warpbump.bake import _face_texel_size, _high_normals, _low_arrays, bake, high_mesh_bvh
+import warpbump.baking.baker as bake_module
+from warpbump.baking.baker import _face_texel_size, _high_normals, _low_arrays, bake, high_mesh_bvh
 from warpbump.config import BakeConfig
+from warpbump.geometry import procedural
+from warpbump.geometry.atlas import UVRasterizer
 from warpbump.kernels import bake as bk
 from warpbump.kernels import raster
+from warpbump.runtime import transfer as _transfer
+from warpbump.runtime.device import init_warp, resolve_device
 
 wp.set_module_options({"enable_backward": False})
 
@@ -149,8 +151,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="timed runs per kernel (after a warm-up)")
     ap.add_argument("--no-bake", action="store_true", help="skip the whole bake (e.g. under ncu)")
     args = ap.parse_args()
-    _warp.init()
-    dev = _warp.resolve_device(args.device)
+    init_warp()
+    dev = resolve_device(args.device)
     print(
         json.dumps({"section": "tools", "ncu": shutil.which("ncu"), "nsys": shutil.which("nsys")}), flush=True
     )

@@ -1,7 +1,7 @@
 """Where the self-intersection check's time goes: each kernel of both pair searches (fused, and
 split: count, scan, gather, check), launched on its own over the whole mesh, on LBVH trees with
 leaves of 1 and 4, and the host → device copies of the inputs by each path. A diagnostic
-companion to `bench_all.py` (whose whole-check numbers BENCHMARKS.md reports); warp + numpy
+companion to `bench_all.py` (whose whole-check numbers docs/benchmarks/history.md reports); warp + numpy
 only, procedural inputs.
 
     python scripts/profile_intersect.py --device cuda:0 [--rings 512] [--repeat 5]
@@ -25,8 +25,11 @@ sys.path.insert(0, os.path.dirname(__file__))
 import warp as wp
 from bench_all import best_time
 
-from warpbump import _transfer, _warp, intersect, procedural
+from warpbump.displacement import intersect
+from warpbump.geometry import procedural
 from warpbump.kernels import intersect as kern
+from warpbump.runtime import transfer as _transfer
+from warpbump.runtime.device import build_mesh, init_warp, resolve_device
 
 wp.set_module_options({"enable_backward": False})
 
@@ -98,7 +101,7 @@ def profile_kernels(mesh, dev, repeat: int) -> None:
         )
         indices = wp.array(ptr=faces.ptr, dtype=wp.int32, shape=(3 * n_faces,), device=dev)
         for constructor, leaf in (("lbvh", 1), ("lbvh", 4)) if dev.is_cuda else (("sah", 4),):
-            bvh, _ = _warp.build_mesh(points32, indices, constructor=constructor, leaf_size=leaf)
+            bvh, _ = build_mesh(points32, indices, constructor=constructor, leaf_size=leaf)
             tree = {"bvh": constructor, "leaf": leaf, "triangles": n_faces}
             profile_tree([bvh.id, points, bounds, faces, flags], counters, tree, dev, repeat)
             del bvh
@@ -138,8 +141,8 @@ def main() -> None:
     )
     ap.add_argument("--repeat", type=int, default=5, help="timed runs per measurement (after a warm-up)")
     args = ap.parse_args()
-    _warp.init()
-    dev = _warp.resolve_device(args.device)
+    init_warp()
+    dev = resolve_device(args.device)
     emit(section="environment", device=str(dev), device_name=dev.name, warp=wp.__version__)
     mesh = procedural.bumpy_sphere(args.rings, 2 * args.rings)
     reference = procedural.uv_sphere(1.0, args.rings, 2 * args.rings)

@@ -1,4 +1,4 @@
-"""Write scenes/schema.json and the key reference of scenes/README.md from warpbump.scene.
+"""Write scenes/schema.json and the key reference of scenes/README.md from warpbump.scene.format.
 
 Both are generated from the table of fields the scene validator uses, so they cannot drift from
 it; tests/test_scene.py fails when either file is out of date. Run after changing the format:
@@ -16,7 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from warpbump.scene import readme_with_reference, scene_schema_text
+from warpbump.scene.format import readme_with_reference, scene_schema_text
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 

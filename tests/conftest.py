@@ -24,15 +24,15 @@ os.environ.setdefault("WARP_CACHE_PATH", os.path.join(os.path.dirname(__file__),
 
 import warp as wp
 
-from warpbump import _warp
+from warpbump.runtime.device import device_names, init_warp
 
 # tests/ on sys.path, whatever pytest's import mode: the tests import `oracles.*` from here.
 _TESTS = os.path.dirname(os.path.abspath(__file__))
 if _TESTS not in sys.path:
     sys.path.insert(0, _TESTS)
 
-_warp.init()
-DEVICES = _warp.device_names()
+init_warp()
+DEVICES = device_names()
 HAS_CUDA = wp.is_cuda_available()
 
 

@@ -3,8 +3,8 @@ charts, seams, non-square atlases). Truths about them live with the tests that u
 
 from __future__ import annotations
 
-from warpbump import procedural
-from warpbump.mesh import Mesh
+from warpbump.geometry import procedural
+from warpbump.geometry.mesh import Mesh
 
 
 def mirrored_sphere(rings: int, segments: int) -> Mesh:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from warpbump import atlas, procedural
-from warpbump.mesh import Mesh
+from warpbump.geometry import atlas, procedural
+from warpbump.geometry.mesh import Mesh
 from warpbump.types import InputError
 
 

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from subjects import mirrored_sphere, rectangle
 
-from warpbump import atlas, procedural
-from warpbump.bake import bake
+from warpbump.baking.baker import bake
 from warpbump.config import BakeConfig
-from warpbump.mesh import Mesh
-from warpbump.tangents import compute_tangents
+from warpbump.geometry import atlas, procedural
+from warpbump.geometry.mesh import Mesh
+from warpbump.geometry.tangents import compute_tangents
 from warpbump.types import InputError
 
 
@@ -246,7 +246,7 @@ def test_non_square_map_of_a_rectangle_matches_the_analytic_surface(device):
     """A 2 × 1 rectangle baked at 64 × 32 (square texels of 1/32 mesh units): normals and heights
     at the texel centres of every row and column, and the horizon map is the horizon of the baked
     height field at that texel size."""
-    from warpbump.horizon import horizon_map
+    from warpbump.baking.horizon import horizon_map
 
     high, normal = height_field_grid(160, amp=0.02, k=1.0, size=2.0)
     low = rectangle(2.0, 1.0)
@@ -286,7 +286,7 @@ def test_supersampling_averages_decoded_normals(device):
 
 def test_horizon_map_from_baked_height(device):
     """The baker's horizon maps are the horizon of its own height map in world units."""
-    from warpbump.horizon import horizon_map
+    from warpbump.baking.horizon import horizon_map
 
     high, _ = height_field_grid(100, amp=0.02, k=2)
     low = procedural.plane(2.0, 1)  # 2 units wide: a texel is 2/48 mesh units
@@ -420,7 +420,7 @@ def test_cage_rays_go_from_cage_to_low(device):
 def test_same_bytes_for_any_chunking_and_sample_layout(device, low, monkeypatch):
     """Chunks, worker threads and the layout of texels and samples in the launches
     (`SAMPLE_LANES`, `SAMPLE_MORTON`) change only where work happens, never the result."""
-    import warpbump.bake as bake_module
+    import warpbump.baking.baker as bake_module
 
     high, _ = height_field_grid(50, amp=0.03, k=2)
 
@@ -483,7 +483,7 @@ def test_located_samples_are_the_rasterizers_bit_for_bit(device, low, size, lane
     sub-sample exactly the rasteriser's face and barycentrics, in any sample layout."""
     import warp as wp
 
-    import warpbump.bake as bake_module
+    import warpbump.baking.baker as bake_module
     from warpbump.kernels import bake as bake_kernels
 
     width, height = size
@@ -551,7 +551,7 @@ def test_fine_and_coarse_low_meshes_of_one_plane_bake_alike(device):
 def test_one_ray_per_thread_path_matches_the_general_search(device, monkeypatch):
     """The common case's ray-per-thread kernel and the general per-sample search are the same
     computation: identical bytes, misses and retries included."""
-    import warpbump.bake as bake_module
+    import warpbump.baking.baker as bake_module
 
     high, _ = height_field_grid(50, amp=0.03, k=2)
     low = procedural.uv_sphere(0.5, 6, 12)  # mostly misses: exercises the retry path
@@ -601,7 +601,7 @@ def test_bvh_options_are_used_and_reported(device):
 
 
 def test_memory_estimate_refuses_too_large(monkeypatch):
-    import warpbump.bake as bake_module
+    import warpbump.baking.baker as bake_module
 
     monkeypatch.setattr(bake_module, "_available_host_memory", lambda: 2 * 2**30)
     high, _ = height_field_grid(4)

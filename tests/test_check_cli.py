@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from warpbump import procedural
-from warpbump.cli import main
+from warpbump.cli.main import main
+from warpbump.geometry import procedural
 from warpbump.io.images import read_image, write_image
 from warpbump.io.meshes import save_mesh
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import warp as wp
 
-from warpbump import procedural
-from warpbump.cli import main
+from warpbump.cli.main import main
+from warpbump.geometry import procedural
 from warpbump.io.images import read_image, read_image_raw, write_image
 from warpbump.io.meshes import load_mesh, save_mesh
 
@@ -126,7 +126,7 @@ def mirrored_pair(tmp_path_factory):
     (OBJ), and the API bake of the loaded files with the settings of `ROUND_TRIP_ARGS`."""
     from subjects import mirrored_sphere
 
-    from warpbump.bake import bake
+    from warpbump.baking.baker import bake
     from warpbump.config import BakeConfig
     from warpbump.io.meshes import load_mesh
 
@@ -157,7 +157,7 @@ def test_bake_files_read_back_as_the_in_memory_bake(capsys, tmp_path, mirrored_p
     from warpbump.config import Camera, Light, ShadeConfig
     from warpbump.io.maps import load_maps
     from warpbump.io.meshes import load_mesh
-    from warpbump.shade import Renderer, SurfaceMaps
+    from warpbump.shading.renderer import Renderer, SurfaceMaps
 
     mem = mirrored_pair["maps"]
     out = tmp_path / "maps"
@@ -327,7 +327,7 @@ def test_bake_warns_when_the_meshes_do_not_meet(capsys, tmp_path, meshes):
     assert json.loads((tmp_path / "m" / "bake.json").read_text())["warnings"]
 
 
-@pytest.mark.parametrize("module", ["warpbump", "warpbump.cli"])
+@pytest.mark.parametrize("module", ["warpbump", "warpbump.cli.main"])
 def test_console_script_has_no_traceback(tmp_path, module):
     """`python -m warpbump` as a separate process: clean one-line error and exit code 2."""
     proc = subprocess.run(
@@ -350,7 +350,7 @@ def test_cuda_on_a_machine_without_it_is_one_line(tmp_path):
         [
             sys.executable,
             "-m",
-            "warpbump.cli",
+            "warpbump.cli.main",
             "normals-from-height",
             str(height),
             "--out",
@@ -372,7 +372,7 @@ def test_sigterm_mid_write_leaves_no_staging_folder(tmp_path, meshes):
     script = f"""
 import os, signal, sys
 import warpbump.io.maps as maps
-from warpbump.cli import main
+from warpbump.cli.main import main
 
 real = maps.write_image
 def write_then_terminate(*args, **kwargs):
@@ -471,7 +471,7 @@ def test_render_into_a_blocked_layout_is_a_one_line_error(capsys, tmp_path):
 
 def test_out_of_memory_is_a_one_line_error(capsys, monkeypatch, meshes):
     """A job too big for the machine's memory (numpy's MemoryError) ends in one line, exit 2."""
-    import warpbump.cli as cli
+    import warpbump.cli.main as cli
 
     def too_big(*_args, **_kwargs):
         np.empty((1 << 62,), np.uint8)  # numpy refuses at once: it can never be allocated
@@ -485,12 +485,12 @@ def test_unwritable_bake_output_fails_before_baking(capsys, monkeypatch, tmp_pat
     """An output place that cannot be written is refused before the (long) bake starts."""
     import os
 
-    import warpbump.bake
+    import warpbump.baking.baker
 
     def no_bake(*_args, **_kwargs):
         raise AssertionError("the bake ran before the output was checked")
 
-    monkeypatch.setattr(warpbump.bake, "bake", no_bake)
+    monkeypatch.setattr(warpbump.baking.baker, "bake", no_bake)
     bake = ["bake", "--high", meshes["high"], "--low", meshes["low"], "--quiet", "--out"]
     code, _, err = run(capsys, *bake, meshes["box"] / "maps")
     assert_one_line_error(code, err, "is not a directory")
@@ -550,7 +550,7 @@ def test_shade_aovs_hold_the_passes_they_name(capsys, tmp_path, meshes):
     """Each AOV file holds its own pass, as the API's `Image` has it."""
     from warpbump.config import Camera, Light, ShadeConfig
     from warpbump.io.maps import load_maps
-    from warpbump.shade import shade
+    from warpbump.shading.renderer import shade
 
     maps_dir = tmp_path / "maps"
     assert run(capsys, "bake", "--high", meshes["high"], "--low", meshes["low"], "--out", maps_dir,

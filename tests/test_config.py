@@ -7,7 +7,7 @@ import dataclasses
 
 import pytest
 
-from warpbump.cli import build_parser
+from warpbump.cli.main import build_parser
 from warpbump.config import BakeConfig, Camera, Light, ShadeConfig, settings_of
 from warpbump.types import GreenConvention, InputError, ShadingMode
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from warpbump import procedural
-from warpbump.displace import DisplacedMesh, displace
+from warpbump.displacement.displace import DisplacedMesh, displace
+from warpbump.geometry import procedural
+from warpbump.geometry.mesh import Mesh, weld_positions
+from warpbump.geometry.tessellate import tessellate
 from warpbump.io.meshes import load_mesh, save_mesh
-from warpbump.mesh import Mesh, weld_positions
-from warpbump.tessellate import tessellate
 from warpbump.types import InputError
 
 
@@ -116,7 +116,7 @@ def test_copy_weighting_is_per_uv_copy_not_per_corner():
 def test_uv_copies_match_a_dictionary():
     """`_unique_copies` groups corners by (position, UV bits, -0.0 == 0.0) like a dict would, and
     names each group's first corner; positions with one UV and with several are mixed."""
-    from warpbump.displace import _unique_copies
+    from warpbump.displacement.displace import _unique_copies
 
     rng = np.random.default_rng(3)
     for n in (1, 7, 300):

@@ -1,4 +1,4 @@
-"""The one tessellate → displace → check → predict pipeline (`warpbump.displace_check`), which
+"""The one tessellate → displace → check → predict pipeline (`warpbump.displacement.check`), which
 `warpbump check` and a scene's [displace] both run: its counts against the flags themselves."""
 
 from __future__ import annotations
@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from warpbump import procedural
-from warpbump.displace_check import displace_and_check
-from warpbump.intersect import check_self_intersections
+from warpbump.displacement.check import displace_and_check
+from warpbump.displacement.intersect import check_self_intersections
+from warpbump.geometry import procedural
 from warpbump.types import IntersectionFlag
 
 

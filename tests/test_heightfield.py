@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 import warp as wp
 
+from warpbump.baking.height_normals import demo_height_field, normals_from_height
 from warpbump.encoding import decode_normals, encode_normals
-from warpbump.heightfield import demo_height_field, normals_from_height
 from warpbump.kernels.encoding import decode_normal, encode_normal, flip_green
 from warpbump.kernels.heightfield import height_to_normal_kernel
 from warpbump.types import BorderMode, InputError

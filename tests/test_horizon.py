@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from warpbump.horizon import horizon_map
+from warpbump.baking.horizon import horizon_map
 from warpbump.types import InputError
 
 
@@ -88,12 +88,12 @@ def test_bad_input():
 
 @pytest.mark.parametrize("n_rows", [0, 1, 7, 1000])
 def test_cpu_row_chunks_cover_every_row_once(n_rows):
-    """`_warp.launch_in_row_chunks`, shared by the horizon map and the renderer on the CPU."""
+    """`launch_in_row_chunks`, shared by the horizon map and the renderer on the CPU."""
     import threading
 
     import warp as wp
 
-    from warpbump._warp import launch_in_row_chunks
+    from warpbump.runtime.launch import launch_in_row_chunks
 
     seen, lock = [], threading.Lock()
 

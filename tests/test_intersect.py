@@ -1,4 +1,4 @@
-"""Self-intersection detection and fold prediction (warpbump.intersect).
+"""Self-intersection detection and fold prediction (warpbump.displacement.intersect).
 
 Exact flagged-face sets on constructed meshes, scale independence, and agreement with an
 independent brute-force oracle that evaluates the definition ("the open triangles meet") in exact
@@ -12,8 +12,8 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from warpbump import _warp, intersect, procedural
-from warpbump.intersect import (
+from warpbump.displacement import intersect
+from warpbump.displacement.intersect import (
     BVH_CONSTRUCTORS,
     PAIR_SEARCHES,
     check_self_intersections,
@@ -21,7 +21,9 @@ from warpbump.intersect import (
     predict_folds,
     principal_curvatures,
 )
-from warpbump.mesh import Mesh, weld_positions
+from warpbump.geometry import procedural
+from warpbump.geometry.mesh import Mesh, weld_positions
+from warpbump.runtime.device import device_names
 from warpbump.types import InputError, IntersectionFlag
 
 INTERSECTING = int(IntersectionFlag.INTERSECTING)
@@ -30,7 +32,7 @@ DEGENERATE = int(IntersectionFlag.DEGENERATE)
 
 
 @pytest.fixture(
-    params=[(d, s) for d in _warp.device_names() for s in PAIR_SEARCHES], ids=lambda p: f"{p[0]}-{p[1]}"
+    params=[(d, s) for d in device_names() for s in PAIR_SEARCHES], ids=lambda p: f"{p[0]}-{p[1]}"
 )
 def device(request, monkeypatch) -> str:
     """Every device, with each pair search as the default there (the fused and the split

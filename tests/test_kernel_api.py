@@ -22,7 +22,7 @@ import warp as wp
 
 from warpbump.config import Light, ShadeConfig
 from warpbump.kernels import api
-from warpbump.shade import Renderer
+from warpbump.shading.renderer import Renderer
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "custom_pom_kernel.py"

@@ -1,4 +1,4 @@
-"""The maximum mip-map (warpbump.textures.build_max_mip) and the ray cast and shadows that skip
+"""The maximum mip-map (warpbump.shading.textures.build_max_mip) and the ray cast and shadows that skip
 empty space with it (kernels.heightmodes: `_linear_march_max`, `_shadow_march_max`).
 
 The max mip only decides which samples of a march are left out, so the accelerated searches must
@@ -12,27 +12,20 @@ points outside [0, 1]² (other tiling periods, clamped borders); rays from grazi
 
 from __future__ import annotations
 
-import importlib
 import math
-import os
-import sys
 
 import numpy as np
 import pytest
 import warp as wp
+from oracles import heightmodes as th
 
-from warpbump import procedural
+from warpbump.baking.height_normals import demo_height_field
 from warpbump.config import Camera, Light, ShadeConfig
-from warpbump.heightfield import demo_height_field
+from warpbump.geometry import procedural
 from warpbump.kernels.heightmodes import HeightField
-from warpbump.shade import Renderer, SurfaceMaps
-from warpbump.textures import build_max_mip, max_mip_sizes
+from warpbump.shading.renderer import Renderer, SurfaceMaps
+from warpbump.shading.textures import build_max_mip, max_mip_sizes
 from warpbump.types import InputError
-
-_HERE = os.path.dirname(os.path.abspath(__file__))
-if _HERE not in sys.path:
-    sys.path.insert(0, _HERE)
-th = importlib.import_module("test_heightmodes")
 
 RAYCAST = th.RAYCAST
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from warpbump import procedural
+from warpbump.geometry import procedural
+from warpbump.geometry.mesh import Mesh, weld_positions
 from warpbump.io.meshes import load_mesh, save_mesh
-from warpbump.mesh import Mesh, weld_positions
 from warpbump.types import InputError
 
 QUAD_OBJ = """\
@@ -119,7 +119,7 @@ def test_weld_positions_is_stable():
 def test_angle_weighted_normals_are_triangulation_invariant_at_a_cube_corner():
     """Thürmer–Wüthrich weighting: a cube corner's normal is (1, 1, 1)/√3 however its three faces
     are split and however large they are: one face is a fan of 3 triangles, two are of 2."""
-    from warpbump.mesh import angle_weighted_normals
+    from warpbump.geometry.mesh import angle_weighted_normals
 
     o, x, y, z = [0, 0, 0], [-1, 0, 0], [0, -1, 0], [0, 0, -1]
     # the z = 0 face is wider than the others (xy at x = −2): area weights would tilt the normal
@@ -136,7 +136,7 @@ def test_angle_weighted_corner_terms_match_a_per_corner_loop():
     with needle-thin and collapsed faces among random ones."""
     import math
 
-    from warpbump.mesh import angle_weighted_corner_terms
+    from warpbump.geometry.mesh import angle_weighted_corner_terms
 
     rng = np.random.default_rng(5)
     pos = rng.normal(size=(40, 3))
@@ -169,7 +169,7 @@ def _weld_oracle(positions):
 def test_weld_hash_spreads_grid_coordinates():
     """Integer and dyadic coordinates (grids, boxes and their midpoints) end in dozens of zero
     bits: their row hashes must still differ, or welding falls back to sorting every row."""
-    from warpbump.mesh import _row_hashes
+    from warpbump.geometry.mesh import _row_hashes
 
     grid = np.stack(np.meshgrid(*[np.arange(40) * 0.5] * 3, indexing="ij"), -1).reshape(-1, 3)
     assert len(np.unique(_row_hashes(grid + 0.0))) == len(grid)
@@ -179,7 +179,7 @@ def test_weld_hash_spreads_grid_coordinates():
 def test_weld_positions_matches_a_dictionary(monkeypatch, collide):
     """Random rows with many copies and signed zeros; with `collide` every row hashes alike, so
     the exact comparison among hash-sharing rows decides alone."""
-    import warpbump.mesh as mesh_module
+    import warpbump.geometry.mesh as mesh_module
 
     if collide:
         monkeypatch.setattr(mesh_module, "_row_hashes", lambda rows: np.zeros(len(rows), np.uint64))

@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from warpbump import procedural
 from warpbump.config import Camera, Light, ShadeConfig
-from warpbump.microsurface import displaced_micro_mesh
-from warpbump.shade import SurfaceMaps, shade
-from warpbump.tessellate import tessellate
+from warpbump.geometry import procedural
+from warpbump.geometry.tessellate import tessellate
+from warpbump.shading.ground_truth import displaced_micro_mesh
+from warpbump.shading.renderer import SurfaceMaps, shade
 from warpbump.types import ShadingMode
 
 # a coarse UV sphere: 30° creases between its faces
@@ -71,7 +71,7 @@ def test_ground_truth_has_no_isolated_pixels_at_base_edges():
 
 def test_fitting_subdivision_estimates_each_mesh_and_map_once(monkeypatch):
     """A scene checks the fit before baking and the renderer checks it again: one estimate."""
-    from warpbump import microsurface
+    from warpbump.shading import ground_truth as microsurface
 
     calls = []
     real = microsurface.estimated_micro_faces

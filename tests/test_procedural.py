@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from warpbump import procedural
-from warpbump import scene as sc
-from warpbump.mesh import Mesh, weld_positions
+from warpbump.geometry import procedural
+from warpbump.geometry.mesh import Mesh, weld_positions
+from warpbump.scene import format as sc
 from warpbump.types import InputError
 
 # (name, mesh, closed) for every generator, at sizes that keep the suite fast
@@ -435,7 +435,7 @@ def test_signature_matches_scene_table(name):
 
 @pytest.mark.parametrize("name", NEW)
 def test_scene_defaults_build(name, tmp_path):
-    from warpbump.render_scene import build_mesh
+    from warpbump.scene.run import build_mesh
 
     path = tmp_path / "scene.toml"
     extra = "segments = 64\n" if name == "engraved_box" else ""

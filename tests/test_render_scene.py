@@ -6,10 +6,10 @@ import json
 
 import numpy as np
 
-from warpbump.cli import main
+from warpbump.cli.main import main
 from warpbump.io.images import read_image
-from warpbump.render_scene import RunOptions, run_scene
-from warpbump.scene import load_scene
+from warpbump.scene.format import load_scene
+from warpbump.scene.run import RunOptions, run_scene
 from warpbump.types import ShadingMode
 
 SMALL = RunOptions(size=(64, 48), samples=1, bake_size=96)
@@ -119,9 +119,9 @@ def test_unreadable_mesh_file_is_reported_at_its_scene_line(tmp_path, capsys):
 
 
 def test_maps_directory_baked_for_another_mesh_is_warned(tmp_path):
-    from warpbump import procedural
-    from warpbump.bake import bake
+    from warpbump.baking.baker import bake
     from warpbump.config import BakeConfig
+    from warpbump.geometry import procedural
     from warpbump.io.maps import save_maps
 
     plane = procedural.plane(1.0, 2)  # 8 triangles; the scene shades a sphere
@@ -143,11 +143,11 @@ def test_scene_renders_what_the_api_renders_from_an_in_memory_bake(tmp_path):
     renders are the API's pixels, to the 16-bit maps' quantisation and 8-bit sRGB rounding."""
     import dataclasses
 
-    from warpbump.bake import bake
+    from warpbump.baking.baker import bake
     from warpbump.config import Camera, Light
     from warpbump.encoding import linear_to_srgb
-    from warpbump.render_scene import build_mesh
-    from warpbump.shade import Renderer, SurfaceMaps
+    from warpbump.scene.run import build_mesh
+    from warpbump.shading.renderer import Renderer, SurfaceMaps
 
     scene = load_scene("scenes/showcase.toml")
     modes = ("normal", "bump", "pom")
@@ -175,8 +175,8 @@ def test_every_bake_setting_and_the_size_override_invalidate_the_cached_maps(tmp
     import dataclasses
 
     from warpbump.config import BakeConfig
-    from warpbump.render_scene import _bake_key
-    from warpbump.scene import BakeSpec, MeshSpec
+    from warpbump.scene.format import BakeSpec, MeshSpec
+    from warpbump.scene.run import _bake_key
 
     scene = load_scene("scenes/showcase.toml")
     base = _bake_key(scene, RunOptions())
@@ -221,7 +221,7 @@ def test_every_bake_setting_and_the_size_override_invalidate_the_cached_maps(tmp
 def test_sinusoid_height_field_is_the_documented_formula(tmp_path):
     """h = 0.5 + 0.5·sin(2π·pu·col/size)·cos(2π·pv·row/size), written out here, for unequal
     periods (a transposed field would swap the waves across u and down v)."""
-    from warpbump.render_scene import height_field
+    from warpbump.scene.run import height_field
 
     path = tmp_path / "s.toml"
     path.write_text(

@@ -1,4 +1,4 @@
-"""Per-mode image metrics (`warpbump.report.compare`) against hand-computed values."""
+"""Per-mode image metrics (`warpbump.shading.compare.compare`) against hand-computed values."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from warpbump.report import compare
-from warpbump.shade import Image
+from warpbump.shading.compare import compare
+from warpbump.shading.renderer import Image
 
 
 def image(color, uv, shadow, hit=None) -> Image:

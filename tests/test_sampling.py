@@ -1,4 +1,4 @@
-"""Texture sampling (`warpbump.kernels.sampling`) and mip chains (`warpbump.textures`) against
+"""Texture sampling (`warpbump.kernels.sampling`) and mip chains (`warpbump.shading.textures`) against
 NumPy float64 oracles, on every Warp device.
 
 Conventions under test: row 0 is the top of an image, v points up, texel (col, row) of a W×H
@@ -26,7 +26,7 @@ from warpbump.kernels.sampling import (
     toksvig_exponent,
     vmf_roughness,
 )
-from warpbump.textures import build_mip_texture, mip_sizes
+from warpbump.shading.textures import build_mip_texture, mip_sizes
 from warpbump.types import InputError
 
 TOL = 1e-5

@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 import tomllib
 
-from warpbump import scene as sc
-from warpbump.scene import _Locator, load_scene, scene_reference_markdown, scene_schema
+from warpbump.scene import format as sc
+from warpbump.scene.format import _Locator, load_scene, scene_reference_markdown, scene_schema
 from warpbump.types import GreenConvention, InputError, ShadingMode, TangentBasis
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -929,7 +929,7 @@ def test_tables_are_built_from_the_configs():
 
 
 def test_generator_parameters_match_procedural():
-    from warpbump import procedural
+    from warpbump.geometry import procedural
 
     for name, (function, _doc, params, _check) in sc.GENERATORS.items():
         fn = getattr(procedural, function, None)
@@ -945,7 +945,7 @@ def test_generator_parameters_match_procedural():
 
 
 def test_scene_module_does_not_import_warp():
-    code = "import sys, warpbump.scene; assert 'warp' not in sys.modules, 'warp imported'"
+    code = "import sys, warpbump.scene.format; assert 'warp' not in sys.modules, 'warp imported'"
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
 
 

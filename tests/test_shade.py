@@ -15,11 +15,11 @@ import itertools
 import numpy as np
 import pytest
 
-from warpbump import procedural
+from warpbump.baking.height_normals import demo_height_field
 from warpbump.config import Camera, Light, ShadeConfig
-from warpbump.heightfield import demo_height_field
-from warpbump.report import compare, mode_errors
-from warpbump.shade import Renderer, SurfaceMaps, camera_params
+from warpbump.geometry import procedural
+from warpbump.shading.compare import compare, mode_errors
+from warpbump.shading.renderer import Renderer, SurfaceMaps, camera_params
 from warpbump.types import InputError, ShadingMode
 
 PLANE = procedural.plane(2.0, 1)
@@ -283,8 +283,8 @@ def test_interpolation_setting_only_affects_raycast(bricks):
 )
 def test_micro_mesh_estimate_tracks_the_tessellation(mesh, shape, subdivision):
     """`estimated_micro_faces` against the real micro-mesh: within 3 % below, at most twice over."""
-    from warpbump.microsurface import estimated_micro_faces
-    from warpbump.tessellate import tessellate
+    from warpbump.geometry.tessellate import tessellate
+    from warpbump.shading.ground_truth import estimated_micro_faces
 
     rows, cols = shape
     actual = tessellate(mesh, texel_density=(cols * subdivision, rows * subdivision), max_levels=24).n_faces
@@ -297,9 +297,9 @@ def test_ground_truth_steps_down_its_micro_mesh_to_fit_and_says_so(bricks, monke
     """A height map too large for the micro-mesh limit at the asked subdivision renders at a
     coarser one (reported in info and a note); one too large even at one vertex per texel is a
     clear error before anything is built."""
-    import warpbump.shade as shade_module
-    from warpbump.microsurface import fitting_subdivision
-    from warpbump.tessellate import tessellate
+    import warpbump.shading.renderer as shade_module
+    from warpbump.geometry.tessellate import tessellate
+    from warpbump.shading.ground_truth import fitting_subdivision
 
     h, _ = bricks.maps.height.shape
     at = {s: tessellate(PLANE, texel_density=(h * s, h * s), max_levels=24).n_faces for s in (1, 2)}

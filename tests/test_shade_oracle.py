@@ -1,4 +1,4 @@
-"""The renderer (warpbump.shade, warpbump.kernels.shade) against a NumPy float64 oracle of its
+"""The renderer (warpbump.shading.renderer, warpbump.kernels.shade) against a NumPy float64 oracle of its
 whole per-pixel pipeline, for every shading mode.
 
 The oracle re-implements, from the float32 data the renderer uploads (widened to float64):
@@ -30,30 +30,22 @@ outcomes and a pixel agrees if it matches either (see `o_search_hit_z`).
 from __future__ import annotations
 
 import functools
-import importlib
 import math
-import os
-import sys
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pytest
+from oracles import heightmodes as th
 
-from warpbump import procedural
+from warpbump.baking.height_normals import demo_height_field, normals_from_height
 from warpbump.config import Camera, Light, ShadeConfig
-from warpbump.displace import bilinear
-from warpbump.heightfield import demo_height_field, normals_from_height
-from warpbump.mesh import Mesh
-from warpbump.microsurface import displaced_micro_mesh
-from warpbump.shade import Renderer, SurfaceMaps, surface_derivatives
-from warpbump.tangents import compute_tangents
+from warpbump.displacement.displace import bilinear
+from warpbump.geometry import procedural
+from warpbump.geometry.mesh import Mesh
+from warpbump.geometry.tangents import compute_tangents
+from warpbump.shading.ground_truth import displaced_micro_mesh
+from warpbump.shading.renderer import Renderer, SurfaceMaps, surface_derivatives
 from warpbump.types import ShadingMode
-
-# The height-field oracles (tests/ is on sys.path under pytest's default import mode; make sure).
-_HERE = os.path.dirname(os.path.abspath(__file__))
-if _HERE not in sys.path:
-    sys.path.insert(0, _HERE)
-th = importlib.import_module("test_heightmodes")
 
 TOL = 1e-4  # colour and every AOV, absolute, per pixel
 MATCH_FRACTION = 0.99
@@ -574,27 +566,27 @@ class ModeOut:
 
 
 def o_mode_flat(c: Ctx) -> ModeOut:
-    """MODE_FLAT: the hit's geometric normal `q.normal`, as it comes (not flipped)."""
+    """FLAT: the hit's geometric normal `q.normal`, as it comes (not flipped)."""
     return ModeOut(c.uv0, c.p, c.geo)
 
 
 def o_mode_smooth(c: Ctx) -> ModeOut:
-    """MODE_SMOOTH: n_smooth = normalize(interpolated N)."""
+    """SMOOTH: n_smooth = normalize(interpolated N)."""
     return ModeOut(c.uv0, c.p, c.n_smooth)
 
 
 def o_mode_normal(c: Ctx) -> ModeOut:
-    """MODE_NORMAL: the tangent-space normal map at uv0 (`use_normal_map`)."""
+    """NORMAL: the tangent-space normal map at uv0 (`use_normal_map`)."""
     return ModeOut(c.uv0, c.p, None)
 
 
 def o_mode_normal_object(c: Ctx) -> ModeOut:
-    """MODE_NORMAL_OBJECT: normalize(object-space normal map at uv0)."""
+    """NORMAL_OBJECT: normalize(object-space normal map at uv0)."""
     return ModeOut(c.uv0, c.p, normalize(o_texture(c.d.object_map, c.uv0, bool(c.d.field.wrap))))
 
 
 def o_mode_bump(c: Ctx) -> ModeOut:
-    """MODE_BUMP: central differences of the bilinear z_s one texel either side (du = 1/W,
+    """BUMP: central differences of the bilinear z_s one texel either side (du = 1/W,
     dv = 1/H), normalize((Pu + z_u·N) × (Pv + z_v·N)), flipped to the side of N."""
     f, uv, n = c.d.field, c.uv0, c.n_smooth
     du, dv = float(np.float32(1.0 / f.cols)), float(np.float32(1.0 / f.rows))
@@ -607,12 +599,12 @@ def o_mode_bump(c: Ctx) -> ModeOut:
 
 
 def o_mode_horizon(c: Ctx) -> ModeOut:
-    """MODE_HORIZON: the normal map at uv0, horizon-map shadows (shadow_kind 1)."""
+    """HORIZON: the normal map at uv0, horizon-map shadows (shadow_kind 1)."""
     return ModeOut(c.uv0, c.p, None, shadow_kind=1)
 
 
 def o_mode_parallax(c: Ctx) -> ModeOut:
-    """MODE_PARALLAX (`parallax_uv`, Kaneko) / MODE_PARALLAX_LIMITED (`parallax_limited_uv`,
+    """PARALLAX (`parallax_uv`, Kaneko) / PARALLAX_LIMITED (`parallax_limited_uv`,
     Welsh): uv0 + z_s(uv0)·view.xy (/ max(view.z, 1e-8) for Kaneko), view = the uvz image of the
     unit vector to the eye; the point stays on the base surface."""
     view = o_world_to_uvz(c.pu, c.pv, c.n_smooth, -c.direction)
@@ -623,7 +615,7 @@ def o_mode_parallax(c: Ctx) -> ModeOut:
 
 
 def o_mode_search(c: Ctx) -> ModeOut:
-    """MODE_STEEP … MODE_RAYCAST (`mode >= MODE_STEEP`): dir_uvz = the uvz image of the view ray,
+    """STEEP_PARALLAX … DISPLACEMENT_RAYCAST: dir_uvz = the uvz image of the view ray,
     searched from uv0 by the test_heightmodes oracle of the mode; uv = hit.uv, point = p +
     uvz_to_world(dir_uvz·hit.t), hit_z = max(hit.z, z_s(uv)) (`o_search_hit_z`); shadow_kind 2
     unless shadows are off."""

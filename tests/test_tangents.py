@@ -13,9 +13,9 @@ import pytest
 import warp as wp
 from oracles.mikktspace_reference import reference_tangents
 
-from warpbump import tangents as tg
+from warpbump.geometry import tangents as tg
+from warpbump.geometry.mesh import Mesh, weld_positions
 from warpbump.kernels import frames
-from warpbump.mesh import Mesh, weld_positions
 from warpbump.types import InputError, TangentBasis
 
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from warpbump import procedural
-from warpbump.mesh import Mesh, weld_positions
-from warpbump.tessellate import tessellate
+from warpbump.geometry import procedural
+from warpbump.geometry.mesh import Mesh, weld_positions
+from warpbump.geometry.tessellate import tessellate
 from warpbump.types import InputError
 
 

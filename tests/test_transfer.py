@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from warpbump import _transfer
+from warpbump.runtime import transfer as _transfer
 
 
 @pytest.mark.parametrize(

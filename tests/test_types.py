@@ -64,7 +64,7 @@ def test_kernel_ids_translate_only_members_with_an_id():
 
 def test_an_unknown_mode_is_an_error_before_any_launch():
     from warpbump.config import ShadeConfig
-    from warpbump.shade import _mode, _params
+    from warpbump.shading.renderer import _mode, _params
 
     with pytest.raises(InputError, match="unknown shading mode 'cone_stepping'; modes: flat, smooth"):
         _mode("cone_stepping")

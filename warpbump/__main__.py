@@ -2,6 +2,6 @@
 
 import sys
 
-from warpbump.cli import main
+from warpbump.cli.main import main
 
 sys.exit(main())

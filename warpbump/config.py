@@ -1,6 +1,6 @@
 """The settings of every stage, defined once: `BakeConfig`, `ShadeConfig`, `Camera`, `Light`.
 
-Plain Python (no Warp), so the scene format (`warpbump.scene`) and the CLI read the same
+Plain Python (no Warp), so the scene format (`warpbump.scene.format`) and the CLI read the same
 definitions the stages run on. Each user-facing field carries a `Setting`: its one-line doc with
 the unit, its range or closed set, how a None default is derived, and its CLI flag. The scene
 format's tables and the CLI's flags are built from these (`settings_of`), so a new setting is one
@@ -190,7 +190,7 @@ _DIAGONAL = "2 % of the low bbox diagonal"
 
 @dataclass(frozen=True)
 class BakeConfig:
-    """Every setting of a bake (`warpbump.bake.bake`). Distances are in mesh units, object space;
+    """Every setting of a bake (`warpbump.baking.baker.bake`). Distances are in mesh units, object space;
     None means "derive a default" (each field's `Setting.default_doc` says how)."""
 
     size: int = setting(2048, "image width in texels", lo=1, hi=16384)
@@ -277,7 +277,7 @@ class BakeConfig:
 
 @dataclass(frozen=True)
 class ShadeConfig:
-    """Renderer settings (`warpbump.shade`); the defaults follow the research notes (§7)."""
+    """Renderer settings (`warpbump.shading.renderer`); the defaults follow the research notes (§7)."""
 
     mode: ShadingMode = setting(
         ShadingMode.NORMAL, "the mapping mode", closed_set=ShadingMode, metavar="MODE", scene=False

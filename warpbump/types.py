@@ -97,11 +97,11 @@ def check_bvh_options(constructor: str | None, leaf_size: int | None) -> None:
 
 
 class IntersectionFlag(enum.IntFlag):
-    """Per-face diagnostic bits of `warpbump.intersect` (stored as uint8)."""
+    """Per-face diagnostic bits of `warpbump.displacement.intersect` (stored as uint8)."""
 
     NONE = 0
     INTERSECTING = 1
-    """The face's interior meets another face's interior (see `warpbump.intersect`)."""
+    """The face's interior meets another face's interior (see `warpbump.displacement.intersect`)."""
     FLIPPED = 2
     """Inverted relative to the reference (undisplaced) face."""
     DEGENERATE = 4
@@ -173,7 +173,7 @@ class ShadingMode(str, enum.Enum):
 
 
 class MapName(str, enum.Enum):
-    """The maps a bake produces (and the renderer reads); see `warpbump.bake.MapSet`."""
+    """The maps a bake produces (and the renderer reads); see `warpbump.baking.baker.MapSet`."""
 
     NORMAL_TANGENT = "normal_tangent"
     NORMAL_OBJECT = "normal_object"

@@ -24,7 +24,7 @@ def save_maps(
     bit_depth: int = 16,
     dither: bool = False,
 ) -> list[Path]:
-    """Write the maps of `maps` (a `warpbump.bake.MapSet`) into `out_dir`.
+    """Write the maps of `maps` (a `warpbump.baking.baker.MapSet`) into `out_dir`.
 
     Files: ``normal_tangent.png`` and ``normal_object.png`` (PNG, `bit_depth`, linear, `green`
     convention for the tangent map), ``height.exr`` (float, signed mesh units),
@@ -103,7 +103,7 @@ def _json_default(value):
 
 def baked_for(maps_dir: str | os.PathLike, mesh) -> str | None:
     """A warning where the bake in `maps_dir` was made for another low mesh than `mesh` (a
-    `warpbump.mesh.Mesh`): its ``bake.json`` records the low mesh's triangle count, and maps
+    `warpbump.geometry.mesh.Mesh`): its ``bake.json`` records the low mesh's triangle count, and maps
     read through another mesh's UVs shade as noise. None where they agree or nothing is
     recorded (maps not from a bake)."""
     try:
@@ -120,7 +120,7 @@ def baked_for(maps_dir: str | os.PathLike, mesh) -> str | None:
 
 
 def load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None = None):
-    """Read a bake's output directory back as `warpbump.shade.SurfaceMaps` (see `_load_maps`);
+    """Read a bake's output directory back as `warpbump.shading.renderer.SurfaceMaps` (see `_load_maps`);
     anything malformed in it is an `InputError` naming the directory."""
     from ..types import InputError
 
@@ -133,7 +133,7 @@ def load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None =
 
 
 def _load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None = None):
-    """Read a bake's output directory back as `warpbump.shade.SurfaceMaps`.
+    """Read a bake's output directory back as `warpbump.shading.renderer.SurfaceMaps`.
 
     Uses ``height.exr`` (mesh units; normalised with its own range) or ``height_normalized.png``
     with the range in ``bake.json``; ``normal_tangent.png`` (green convention from ``bake.json``),
@@ -146,7 +146,7 @@ def _load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None 
             is not the height map's.
     """
     from ..encoding import decode_normals
-    from ..shade import SurfaceMaps
+    from ..shading.renderer import SurfaceMaps
     from ..types import InputError
     from .images import read_image
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..mesh import Mesh, weld_positions
+from ..geometry.mesh import Mesh, weld_positions
 from ..types import InputError
 from .files import atomic_output, check_input_file
 

@@ -20,11 +20,12 @@ Usage::
         hit = wbk.pom_search(hf, uv0[i], ray_uvz, 8, 32)
         ...
 
-Host-side helpers fill the structs: `warpbump.shade.camera_params(camera)` → `CameraParams`,
-`warpbump.shade.Light.struct()` → `Light`, `warpbump.textures.build_mip_texture(...).struct` →
-`MipTexture`, `warpbump.textures.build_max_mip(...).attach(hf)` → a `HeightField`'s maximum
-mip-map, `warpbump.tangents.compute_tangents` (per-corner MikkTSpace tangents) and
-`warpbump.shade.surface_derivatives` (per-face ∂P/∂u, ∂P/∂v) → the arrays of a `Surface`.
+Host-side helpers fill the structs: `warpbump.shading.renderer.camera_params(camera)` →
+`CameraParams`, `warpbump.shading.renderer.light_struct(light)` → `Light`,
+`warpbump.shading.textures.build_mip_texture(...).struct` → `MipTexture`,
+`warpbump.shading.textures.build_max_mip(...).attach(hf)` → a `HeightField`'s maximum mip-map,
+`warpbump.geometry.tangents.compute_tangents` (per-corner MikkTSpace tangents) and
+`warpbump.shading.renderer.surface_derivatives` (per-face ∂P/∂u, ∂P/∂v) → the arrays of a `Surface`.
 ``examples/custom_pom_kernel.py`` is a complete user kernel (parallax occlusion mapping on a
 plane) that reproduces the built-in renderer's ``pom`` mode to float rounding.
 
@@ -86,7 +87,7 @@ linear [0, 1] encoding of normal maps; OpenGL (+y up) vs DirectX (+y down) green
 Texture sampling — `warpbump.kernels.sampling`. Software filtering of plain arrays, identical on
 CPU and CUDA. Texel-centre convention and LOD formula as in the OpenGL 4.6 / Vulkan
 specifications (§8.14 "Texture Minification", isotropic ρ = max footprint axis); mip chains
-from `warpbump.textures.build_mip_texture` (box/area-average filter). Normal variance: Toksvig
+from `warpbump.shading.textures.build_mip_texture` (box/area-average filter). Normal variance: Toksvig
 2005, "Mipmapping Normal Maps" (JGT 10(3)); von Mises–Fisher roughness: Neubelt & Pettineo 2013,
 "Crafting a Next-Gen Material Pipeline for The Order: 1886" (after Han et al. 2007).
 
@@ -132,7 +133,7 @@ direction (going into the surface, z < 0).
     ``mid_level`` (the h of the base surface: 1 carves in like POM, 0 raises, 0.5 matches a
     bake), ``wrap``; optionally a maximum mip-map (``max_mip``, ``max_offsets``,
     ``max_levels``; 0 levels = none): fill them with
-    ``warpbump.textures.build_max_mip(hf.height, wrap=...).attach(hf)``. With it the bilinear
+    ``warpbump.shading.textures.build_max_mip(hf.height, wrap=...).attach(hf)``. With it the bilinear
     ray cast and the shadow marches skip empty space (Tevs, Ihrke & Seidel 2008, "Maximum Mipmaps
     for Fast, Accurate, and Scalable Dynamic Height Field Rendering", I3D 2008) and return the
     same results.
@@ -189,7 +190,7 @@ direction (going into the surface, z < 0).
     Horizon-map shadow ∈ [0, 1]: asin(light.z) against `horizon_angle`, hard (soft_width ≤ 0)
     or a smoothstep of ±soft_width radians. Max 1988, "Horizon Mapping: Shadows for
     Bump-Mapped Surfaces" (The Visual Computer 4); Sloan & Cohen 2000, "Interactive Horizon
-    Mapping" (EGWR 2000). The map comes from `warpbump.horizon.horizon_map`.
+    Mapping" (EGWR 2000). The map comes from `warpbump.baking.horizon.horizon_map`.
 
 Height → normal — `warpbump.kernels.heightfield` and `warpbump.kernels.horizon`.
 
@@ -208,7 +209,7 @@ CONVENTIONS.md for the ray formula.
 ``CameraParams`` (struct)
     ``eye``, ``forward``, ``right``, ``up`` (world, unit), ``tan_half_fov``,
     ``ortho_half_height`` (world units), ``orthographic``, ``width``, ``height`` (pixels).
-    Fill with `warpbump.shade.camera_params(Camera(...))`.
+    Fill with `warpbump.shading.renderer.camera_params(Camera(...))`.
 ``camera_ray(cam: CameraParams, px: float, py: float) -> Ray``
     Primary ray through film point (px, py) (pixel units, row 0 top): a struct with
     ``origin`` (world) and unit ``direction``.
@@ -226,7 +227,7 @@ Light Reflection for Computer Synthesized Pictures" (SIGGRAPH 1977).
     world vectors; ambient is the caller's (the renderer adds albedo ⊙ ambient).
 ``Light`` (struct)
     ``kind`` (0 directional: ``vector`` = unit direction TO the light; 1 point: ``vector`` =
-    position, world units), ``color`` (linear). Fill with `warpbump.shade.Light(...).struct()`.
+    position, world units), ``color`` (linear). Fill with `warpbump.shading.renderer.Light(...).struct()`.
 ``Surface`` (struct)
     A mesh for shading: ``mesh`` (``wp.Mesh.id``), per-corner (index 3·face + k) ``uvs``,
     ``normals`` (unit, world), ``tangents`` (MikkTSpace xyz + sign), per-face ``face_pu``,

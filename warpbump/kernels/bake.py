@@ -199,7 +199,7 @@ FACE_NONE = wp.constant(-1)  # sample outside every face, or (results) nothing f
 # per-texel loops over samples, lane l of a warp loads sample s of its texel next to lane
 # l + 1's (whole sectors instead of scattered words), while the tracing kernel, one ray per
 # slot, still sees the rays of a few neighbouring texels in each warp (on an H100, 4 lanes over
-# Morton-ordered tiles beat both extremes: BENCHMARKS.md, sample layouts).
+# Morton-ordered tiles beat both extremes: docs/benchmarks/history.md, sample layouts).
 
 
 @wp.func

@@ -18,7 +18,7 @@ wp.set_module_options({"enable_backward": False})
 
 @wp.struct
 class CameraParams:
-    """What a kernel needs to generate camera rays (filled by `warpbump.shade.Camera`)."""
+    """What a kernel needs to generate camera rays (filled by `warpbump.shading.renderer.Camera`)."""
 
     eye: wp.vec3
     forward: wp.vec3

@@ -5,7 +5,7 @@ bakers, world space for shaders, whatever space the mesh's normals and tangents 
 except ``n_ts``, the tangent-space normal (x along +u / the tangent, y along +v / the bitangent,
 OpenGL green up, z out of the surface). Vectors are dimensionless directions.
 
-Per-corner tangents are the (xyz, w) pairs of `warpbump.tangents` (unit xyz, w = ±1). The
+Per-corner tangents are the (xyz, w) pairs of `warpbump.geometry.tangents` (unit xyz, w = ±1). The
 MikkTSpace contract (``mikktspace.h``) is that the frame used per pixel is built from the
 *unnormalised* barycentric interpolation of the corner normals and tangents, with the bitangent
 reconstructed there, ``B = w · cross(N, T)``; the shader maps ``normalize(x·T + y·B + z·N)`` and

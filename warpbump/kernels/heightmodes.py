@@ -39,7 +39,7 @@ The maximum mip-map (Tevs, Ihrke & Seidel 2008)
 -----------------------------------------------
 
 A `HeightField` may carry a quadtree of maximum heights (``max_mip``, built by
-`warpbump.textures.build_max_mip`). Its level 0 has one cell per bilinear patch: cell (cx, cy),
+`warpbump.shading.textures.build_max_mip`). Its level 0 has one cell per bilinear patch: cell (cx, cy),
 cx ∈ [0, W), cy ∈ [0, H), spans the continuous texel coordinates [cx, cx + 1] × [cy, cy + 1]
 (x = u·W − 0.5 columns, y = (1 − v)·H − 0.5 rows, texel centres at integers) and holds the max
 of its four corner texels (cx, cy), (cx + 1, cy), (cx, cy + 1), (cx + 1, cy + 1), wrapped or
@@ -97,7 +97,7 @@ class HeightField:
     """A height map with its placement: see the module docstring. Build it on the host with
     ``hf = HeightField(); hf.height = wp.array(h, dtype=float); hf.scale = ...; hf.mid_level = ...;
     hf.wrap = 1`` (wrap = 1 tiles, 0 clamps to the edge texels), and optionally attach its maximum
-    mip-map, ``warpbump.textures.build_max_mip(hf.height, wrap=...).attach(hf)``: the ray cast and
+    mip-map, ``warpbump.shading.textures.build_max_mip(hf.height, wrap=...).attach(hf)``: the ray cast and
     the shadows then skip empty space, with the same results. Unset, ``max_levels`` is 0 and every
     search reads every sample."""
 
@@ -953,7 +953,7 @@ def horizon_visibility(
     else 0; soft_width = w > 0: smoothstep from H − w to H + w (radians). A light at or below the
     horizon (light.z ≤ 1e-8) gives 0 in both modes.
 
-    The map must come from `warpbump.horizon.horizon_map(scale·h, texel_size_world)` with
+    The map must come from `warpbump.baking.horizon.horizon_map(scale·h, texel_size_world)` with
     square world texels (|Pu|/W = |Pv|/H), so its angles are world elevations like θ_L."""
     if light[2] <= MIN_NORMAL_COMPONENT:
         return 0.0
@@ -968,7 +968,7 @@ def horizon_visibility(
 
 
 # ---------------------------------------------------------------------------------------------
-# Maximum mip-map construction (launched by `warpbump.textures.build_max_mip`).
+# Maximum mip-map construction (launched by `warpbump.shading.textures.build_max_mip`).
 
 
 @wp.kernel

@@ -47,7 +47,7 @@ plus `BOX_PAD_RELATIVE` of the triangle's extent, so a pair that touches in floa
 candidate. Warp's AABB query tests each triangle's own float32 box, so the candidate set does not
 depend on the BVH constructor or its leaf size.
 
-Launch order (host: `warpbump.intersect.check_self_intersections`): `partial_bounds`,
+Launch order (host: `warpbump.displacement.intersect.check_self_intersections`): `partial_bounds`,
 `reduce_bounds`, `bvh_points`, `prepare_faces` (int32 indices + per-face flags), ``wp.Mesh``,
 then the pair search, one of two that find the same pairs:
 
@@ -601,7 +601,7 @@ def count_candidates(
     registers, 12.5 % occupancy on an H100); apart, the traversals take 46 registers (62.5 %)
     and the narrow phase runs one pair per thread, without waiting for the slowest traversal
     of its warp. On the 1M-triangle benchmark (H100), count + scan + gather + check took 4.6 ms
-    against the fused kernel's 9.0 ms (`scripts/profile_intersect.py`, BENCHMARKS.md).
+    against the fused kernel's 9.0 ms (`scripts/profile_intersect.py`, docs/benchmarks/history.md).
     """
     i = wp.tid()
     n = wp.int64(0)

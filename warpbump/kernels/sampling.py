@@ -3,7 +3,7 @@
 warpbump samples its own arrays instead of `wp.Texture2D`: results are then identical on CPU
 and CUDA (hardware filtering uses 9-bit weights) and any channel count works.
 
-Conventions (shared with `warpbump.atlas` and CONVENTIONS.md):
+Conventions (shared with `warpbump.geometry.atlas` and CONVENTIONS.md):
 
 * An image array is indexed ``[row, col]`` with row 0 the TOP of the texture.
 * UV (0, 0) is the bottom-left, v up. Texel (col, row) of a W×H image has its centre at
@@ -101,7 +101,7 @@ def sample_bilinear_vec3(image: wp.array2d(dtype=wp.vec3), uv: wp.vec2, wrap: in
 
 
 # ---------------------------------------------------------------------------------------------
-# Mip-mapped textures packed in one flat array (host side: `warpbump.textures.build_mip_texture`).
+# Mip-mapped textures packed in one flat array (host side: `warpbump.shading.textures.build_mip_texture`).
 #
 # Level i is a widths[i] × heights[i] image stored row-major (row 0 = top) at
 # data[offsets[i] : offsets[i] + widths[i]·heights[i]]; level 0 is the full-resolution image and
@@ -112,7 +112,7 @@ def sample_bilinear_vec3(image: wp.array2d(dtype=wp.vec3), uv: wp.vec2, wrap: in
 
 @wp.struct
 class MipTexture:
-    """A whole mip chain in one flat array (build it with `warpbump.textures.build_mip_texture`).
+    """A whole mip chain in one flat array (build it with `warpbump.shading.textures.build_mip_texture`).
 
     Fields: ``data`` (all levels' texels, vec4, unused channels 0), ``offsets[i]`` (index in
     ``data`` of level i's texel (col 0, row 0)), ``widths[i]``/``heights[i]`` (level i's size),
@@ -245,7 +245,7 @@ def vmf_roughness(n_avg: wp.vec3, roughness: float) -> float:
 
 
 # ---------------------------------------------------------------------------------------------
-# Mip generation (launched by `warpbump.textures.build_mip_texture`).
+# Mip generation (launched by `warpbump.shading.textures.build_mip_texture`).
 
 
 @wp.func

@@ -44,7 +44,7 @@ class Light:
 
 @wp.struct
 class ShadeParams:
-    """Every renderer setting a kernel reads (filled from `warpbump.shade.ShadeConfig`)."""
+    """Every renderer setting a kernel reads (filled from `warpbump.shading.renderer.ShadeConfig`)."""
 
     mode: int
     samples: int  # n of the n×n sub-pixel grid

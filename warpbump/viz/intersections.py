@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..mesh import Mesh
+from ..geometry.mesh import Mesh
 from ..types import InputError
 
 CATEGORIES = [  # (name, colour), in legend order; index = category id

@@ -17,8 +17,9 @@ import threading
 import time
 from pathlib import Path
 
-from .config import BakeConfig, Kind, SettingField, ShadeConfig, settings_of
-from .types import BorderMode, GreenConvention, InputError, MapName, WarpbumpError, values
+from ..config import BakeConfig, Kind, SettingField, ShadeConfig, settings_of
+from ..io.meshes import MESH_EXTENSIONS
+from ..types import BorderMode, GreenConvention, InputError, MapName, WarpbumpError, values
 
 EPILOG = """\
 conventions: UV (0,0) is the bottom-left of a texture, image row 0 is its top;
@@ -49,6 +50,9 @@ class OneLineErrorParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+_MESH_FILES = " ".join(MESH_EXTENSIONS)  # the formats io.meshes reads and writes
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineErrorParser(
         prog="warpbump",
@@ -56,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=EPILOG,
         formatter_class=HelpFormatter,
     )
-    from . import __version__
+    from .. import __version__
 
     parser.add_argument("--version", action="version", version=f"warpbump {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -64,12 +68,12 @@ def build_parser() -> argparse.ArgumentParser:
     info = sub.add_parser(
         "info",
         help="describe a mesh: counts, bounds, UV charts, overlaps, degenerate faces, tangent frames",
-        description="Load a mesh (OBJ, PLY, STL, glTF/GLB) and report what a baker needs to know: "
+        description=f"Load a mesh ({_MESH_FILES}) and report what a baker needs to know: "
         "vertex/triangle/polygon counts, bounds, UV charts and their texture-space use, "
         "overlapping (stacked or mirrored) UV shells, degenerate and zero-UV-area faces, and "
         "problems of its MikkTSpace tangent frame.",
     )
-    info.add_argument("mesh", help="mesh file (.obj .ply .stl .glb .gltf)")
+    info.add_argument("mesh", help=f"mesh file ({_MESH_FILES})")
     info.add_argument(
         "--size",
         type=int,
@@ -205,7 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--report r.json --screenshot r.png",
         formatter_class=HelpFormatter,
     )
-    ck.add_argument("mesh", help="mesh file (.obj .ply .stl .glb .gltf)")
+    ck.add_argument("mesh", help=f"mesh file ({_MESH_FILES})")
     ck.add_argument("--height", default=None, help="height map to displace by (.png or .exr)")
     ck.add_argument(
         "--scale", type=float, default=None, help="displacement scale in mesh units (with --height)"
@@ -227,7 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
     ck.add_argument(
         "--save-mesh",
         default=None,
-        help="write the checked mesh, displaced when --height is given (.obj .ply .stl .glb .gltf)",
+        help=f"write the checked mesh, displaced when --height is given ({_MESH_FILES})",
     )
     ck.add_argument(
         "--show",
@@ -343,8 +347,8 @@ def mesh_report(path: str, *, size: int = 1024, auto_uv: bool = False, device: s
     """Everything `warpbump info` prints, as a JSON-ready dict."""
     import numpy as np
 
-    from . import atlas, tangents
-    from .io.meshes import load_mesh
+    from ..geometry import atlas, tangents
+    from ..io.meshes import load_mesh
 
     mesh = load_mesh(path)
     lo, hi = mesh.bounds()
@@ -442,8 +446,8 @@ def _count_line(d: dict) -> str:
 
 
 def cmd_normals_from_height(args: argparse.Namespace) -> int:
-    from . import heightfield
-    from .io import images
+    from ..baking import height_normals as heightfield
+    from ..io import images
 
     if args.demo == bool(args.height):
         raise InputError("give either a height map file or --demo")
@@ -481,8 +485,8 @@ def cmd_normals_from_height(args: argparse.Namespace) -> int:
 
 
 def _write_normal_map(out: str, normals, args: argparse.Namespace) -> None:
-    from .encoding import encode_normals
-    from .io import images
+    from ..encoding import encode_normals
+    from ..io import images
 
     rgb = encode_normals(normals, green=args.green)
     if str(out).lower().endswith(".png"):
@@ -500,8 +504,8 @@ def _depth_text(args: argparse.Namespace) -> str:
 def cmd_demo(args: argparse.Namespace) -> int:
     from importlib import resources
 
-    from .render_scene import RunOptions, run_scene
-    from .scene import load_scene
+    from ..scene.format import load_scene
+    from ..scene.run import RunOptions, run_scene
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -534,10 +538,10 @@ def _size_arg(text: str) -> tuple[int, int]:
 
 
 def cmd_bake(args: argparse.Namespace) -> int:
-    from .bake import bake
-    from .io.files import check_output_directory
-    from .io.maps import save_maps
-    from .io.meshes import load_mesh
+    from ..baking.baker import bake
+    from ..io.files import check_output_directory
+    from ..io.maps import save_maps
+    from ..io.meshes import load_mesh
 
     given = _given_settings(args, BakeConfig)
     if args.padding is not None:
@@ -575,9 +579,9 @@ def cmd_bake(args: argparse.Namespace) -> int:
 def cmd_check(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .displace_check import displace_and_check
-    from .io.files import atomic_output, check_output_file
-    from .io.meshes import MESH_EXTENSIONS, load_mesh, save_mesh
+    from ..displacement.check import displace_and_check
+    from ..io.files import atomic_output, check_output_file
+    from ..io.meshes import MESH_EXTENSIONS, load_mesh, save_mesh
 
     for path in (args.report, args.screenshot, args.save_mesh):
         if path:
@@ -611,14 +615,14 @@ def cmd_check(args: argparse.Namespace) -> int:
     if args.height is not None and args.scale is None:
         raise InputError("--height needs --scale (mesh units)")
     if args.show:
-        from .viz.intersections import can_show_windows
+        from ..viz.intersections import can_show_windows
 
         if not can_show_windows():
             raise InputError("--show needs a display (DISPLAY is not set): use --screenshot FILE.png")
     start = time.perf_counter()
     height = None
     if args.height is not None:
-        from .io import images
+        from ..io import images
 
         height = images.read_image(args.height)
         if height.ndim == 3:
@@ -645,7 +649,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     if args.save_mesh:
         save_mesh(mesh, args.save_mesh)
     if args.screenshot or args.show:
-        from .viz.intersections import show_diagnostics
+        from ..viz.intersections import show_diagnostics
 
         show_diagnostics(
             mesh,
@@ -667,7 +671,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def _shading_modes():
-    from .types import ShadingMode
+    from ..types import ShadingMode
 
     return list(ShadingMode)
 
@@ -685,14 +689,14 @@ def _vec3_arg(name: str, text: str) -> tuple[float, float, float]:
 def cmd_shade(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .config import Camera, Light, ShadeConfig
-    from .encoding import linear_to_srgb
-    from .io import images
-    from .io.files import atomic_outputs, check_output_file
-    from .io.maps import baked_for, load_maps
-    from .io.meshes import load_mesh
-    from .shade import shade
-    from .types import ShadingMode
+    from ..config import Camera, Light, ShadeConfig
+    from ..encoding import linear_to_srgb
+    from ..io import images
+    from ..io.files import atomic_outputs, check_output_file
+    from ..io.maps import baked_for, load_maps
+    from ..io.meshes import load_mesh
+    from ..shading.renderer import shade
+    from ..types import ShadingMode
 
     out = Path(args.out)
     if args.ortho is not None and args.fov is not None:
@@ -808,10 +812,10 @@ class ProgressMeter:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from . import _warp
-    from .render_scene import RunOptions, run_scene
-    from .scene import load_scene
-    from .types import ShadingMode, values
+    from ..runtime.device import resolve_device
+    from ..scene.format import load_scene
+    from ..scene.run import RunOptions, run_scene
+    from ..types import ShadingMode, values
 
     scene = load_scene(args.scene)
     size = _size_arg(args.size) if args.size else None
@@ -820,7 +824,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.bake_size is not None and scene.bake is None:
         raise InputError(f"--bake-size: scene {scene.name!r} has no [bake]")
     if args.device:
-        _warp.resolve_device(args.device)
+        resolve_device(args.device)
     if args.modes:
         bad = [m for m in args.modes if m not in values(ShadingMode)]
         if bad:

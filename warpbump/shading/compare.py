@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .config import Camera, Light, ShadeConfig
-from .shade import Image, Renderer
-from .types import ShadingMode
+from ..config import Camera, Light, ShadeConfig
+from ..types import MODES, MapName, ShadingMode
+from .renderer import Image, Renderer
 
 
 def compare(image: Image, reference: Image, texture_size: tuple[int, int]) -> dict:
@@ -66,12 +66,14 @@ def mode_errors(
     camera, lights and settings; returns (metrics per mode, images per mode incl. ground_truth)."""
     import dataclasses
 
-    if modes is None:
-        modes = [m for m in ShadingMode if m != ShadingMode.GROUND_TRUTH]
-        if renderer.maps.normal_object is None:
-            modes.remove(ShadingMode.NORMAL_OBJECT)
-        if renderer.maps.horizon is None:
-            modes.remove(ShadingMode.HORIZON)
+    if modes is None:  # the modes whose maps are all there (a missing normal map reads as flat)
+        maps = renderer.maps
+        modes = [
+            m
+            for m in ShadingMode
+            if m != ShadingMode.GROUND_TRUTH
+            and all(n == MapName.NORMAL_TANGENT or getattr(maps, n.value) is not None for n in MODES[m].reads)
+        ]
     images = {
         "ground_truth": renderer.render(
             camera, lights, dataclasses.replace(config, mode=ShadingMode.GROUND_TRUTH)

@@ -42,8 +42,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .mesh import Mesh, weld_positions
-from .types import BVH_CONSTRUCTORS, InputError, IntersectionFlag, check_bvh_options, check_integer
+from ..geometry.mesh import Mesh, weld_positions
+from ..types import BVH_CONSTRUCTORS, InputError, IntersectionFlag, check_bvh_options, check_integer
 
 __all__ = [
     "BVH_CONSTRUCTORS",
@@ -63,7 +63,7 @@ PAIR_SEARCHES = ("fused", "split")
 `kernels.intersect`): "fused", one kernel with a thread per face doing the broad and the narrow
 phase, the faster on the CPU; "split", a broad-phase pass that writes the candidate pairs and a
 narrow phase with a thread per pair, whose kernels take half the fused kernel's time on an H100
-(BENCHMARKS.md)."""
+(docs/benchmarks/history.md)."""
 
 DEFAULT_PAIR_SEARCH = {"cpu": "fused", "cuda": "split"}
 """The pair search used when none is named, by device kind."""
@@ -224,11 +224,11 @@ def check_self_intersections(
 
     import warp as wp
 
-    from . import _warp
-    from ._transfer import upload_many
-    from .kernels import intersect as kern
+    from ..kernels import intersect as kern
+    from ..runtime.device import build_mesh, resolve_device
+    from ..runtime.transfer import upload_many
 
-    dev = _warp.resolve_device(device)
+    dev = resolve_device(device)
     start = time.perf_counter()
     n_faces = mesh.n_faces
     n_points = mesh.n_vertices
@@ -280,7 +280,7 @@ def check_self_intersections(
         leaf = bvh_leaf_size
         if leaf is None and bvh_constructor in (None, default_constructor):
             leaf = default_leaf
-        bvh, constructor = _warp.build_mesh(
+        bvh, constructor = build_mesh(
             points32, indices, constructor=bvh_constructor or default_constructor, leaf_size=leaf
         )
         wp.synchronize_device(dev)
@@ -360,7 +360,7 @@ def _find_pairs_fused(bvh, points, bounds, faces, flags, pairs, counters, worker
     caller re-runs as on CUDA)."""
     import warp as wp
 
-    from .kernels import intersect as kern
+    from ..kernels import intersect as kern
 
     n_faces = len(flags)
     dev = flags.device
@@ -423,7 +423,7 @@ def _find_pairs_split(bvh, points, bounds, faces, flags, pairs, counters) -> int
     candidates); returns the number of candidate pairs (one read-back, to size the buffer)."""
     import warp as wp
 
-    from .kernels import intersect as kern
+    from ..kernels import intersect as kern
 
     n_faces = len(flags)
     traverse = [bvh.id, points, bounds, faces, flags]
@@ -474,7 +474,7 @@ class FoldPrediction:
         base: the undisplaced mesh.
         displacement: (V,) signed displacement per vertex along `normals`, mesh units.
         normals: (V, 3) unit displacement directions: angle-weighted smooth normals per welded
-            position (`Mesh.vertex_normals` after `weld_positions`, as `warpbump.displace` uses).
+            position (`Mesh.vertex_normals` after `weld_positions`, as `warpbump.displacement.displace` uses).
         critical_strength: (F,) smallest strength s > 0 at which the displaced face folds (see
             `face_critical_strength`); inf for faces that never fold (and degenerate faces).
         largest_safe_scale: min of `critical_strength` (inf when no face ever folds): every

@@ -13,9 +13,9 @@ from collections.abc import Sequence
 import numpy as np
 import warp as wp
 
-from ._warp import resolve_device
-from .kernels.heightfield import height_to_normal_kernel
-from .types import BorderMode, InputError
+from ..kernels.heightfield import height_to_normal_kernel
+from ..runtime.device import resolve_device
+from ..types import BorderMode, InputError
 
 UNITS = ("texels", "world")
 

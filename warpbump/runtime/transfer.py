@@ -2,7 +2,7 @@
 
 `wp.array.numpy()` on a CUDA array copies into pageable host memory, which the driver stages
 itself at a fraction of the bus speed: 1.3 GB/s for a 192 MiB image on an H200 host, against
-52 GB/s into page-locked (pinned) memory (`scripts/profile_bake.py`, BENCHMARKS.md). Allocating
+52 GB/s into page-locked (pinned) memory (`scripts/profile_bake.py`, docs/benchmarks/history.md). Allocating
 pinned memory per copy costs about as much as it saves, so `download` streams an array through
 two small pinned buffers kept for the process, one filling by DMA while the host copies the
 other into the NumPy result (NumPy releases the GIL for such copies, so a few threads share it).

@@ -22,10 +22,10 @@ records the line of every table header, key, inline-table key and array item und
 the document; a path with no line of its own (a missing key, a default) reports the line of the
 nearest enclosing table that has one.
 
-This module is plain Python (no Warp): the names it accepts for shading modes, bake maps and
-policies mirror `warpbump.shade` and `warpbump.bake`, and `tests/test_scene.py` checks they agree.
-Running a scene is the runner's job; the `*_kwargs()` helpers give it the keyword arguments of
-`BakeConfig`, `ShadeConfig`, `Camera` and `Light`.
+This module is plain Python (no Warp): the names it accepts are the closed sets of
+`warpbump.types`, and the keys of ``[bake]`` and ``[render]`` are the settings of
+`warpbump.config`'s `BakeConfig` and `ShadeConfig` (`BakeSpec` and `RenderSpec` hold one).
+Running a scene is the runner's job (`warpbump.scene.run`).
 """
 
 from __future__ import annotations
@@ -51,9 +51,9 @@ except ModuleNotFoundError:  # Python 3.10
     except ModuleNotFoundError:
         tomllib = None  # type: ignore[assignment]
 
-from .config import BakeConfig, Kind, SettingField, ShadeConfig, settings_of
-from .io.meshes import MESH_EXTENSIONS, TRIANGULATIONS
-from .types import (
+from ..config import BakeConfig, Kind, SettingField, ShadeConfig, settings_of
+from ..io.meshes import MESH_EXTENSIONS, TRIANGULATIONS
+from ..types import (
     MODES,
     InputError,
     MapName,
@@ -142,7 +142,7 @@ class MeshSpec:
 
     @property
     def function(self) -> str | None:
-        """Name of the `warpbump.procedural` function that builds it (None for a file)."""
+        """Name of the `warpbump.geometry.procedural` function that builds it (None for a file)."""
         return None if self.source == "file" else GENERATORS[self.source][0]
 
 
@@ -151,7 +151,7 @@ class HeightSpec:
     """A height field: procedural, an image, or (``[displace]`` only) the scene's maps.
 
     Attributes:
-        source: ``"bricks"`` (`warpbump.heightfield.demo_height_field(size)`), ``"sinusoid"``
+        source: ``"bricks"`` (`warpbump.baking.height_normals.demo_height_field(size)`), ``"sinusoid"``
             (h = 0.5 + 0.5·sin(2π·pu·col/size)·cos(2π·pv·row/size), pu, pv = ``periods``),
             ``"image"`` (``file``), or ``"maps"`` (the height of ``[bake]`` / ``[maps]``).
         file: the image (``source == "image"``), absolute, else None.
@@ -230,7 +230,7 @@ class LightSpec:
     color: tuple[float, float, float]
 
     def light_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of `warpbump.shade.Light`."""
+        """Keyword arguments of `warpbump.shading.renderer.Light`."""
         return {"direction": self.direction, "position": self.position, "color": self.color}
 
 
@@ -267,7 +267,7 @@ class CameraSpec:
 
     Attributes:
         name: unique; default ``camera<index>``.
-        up, fov, orthographic, ortho_height: as `warpbump.shade.Camera`.
+        up, fov, orthographic, ortho_height: as `warpbump.shading.renderer.Camera`.
     """
 
     name: str
@@ -286,7 +286,7 @@ class CameraSpec:
         return tuple((p, self.target) for p in self.orbit.positions())
 
     def camera_kwargs(self, output: OutputSpec) -> tuple[dict[str, Any], ...]:
-        """Keyword arguments of `warpbump.shade.Camera`, one dict per view."""
+        """Keyword arguments of `warpbump.shading.renderer.Camera`, one dict per view."""
         common = {
             "up": self.up,
             "fov": self.fov,
@@ -325,13 +325,13 @@ class RenderSpec:
 
 @dataclass(frozen=True)
 class DisplaceSpec:
-    """``[displace]``: `warpbump.displace.displace` of ``mesh`` by ``height`` after `tessellate`
+    """``[displace]``: `warpbump.displacement.displace.displace` of ``mesh`` by ``height`` after `tessellate`
     (either ``levels``, or ``edge_length`` and/or ``texel_density``), with the diagnostics of
-    `warpbump.intersect` (as ``warpbump check`` does). ``height.scale`` may be negative here.
+    `warpbump.displacement.intersect` (as ``warpbump check`` does). ``height.scale`` may be negative here.
 
     Attributes:
         texel_density: tessellate until every edge spans at most one texel of the height field.
-        keep_hard_edges: `warpbump.displace.displace(keep_hard_edges=...)`.
+        keep_hard_edges: `warpbump.displacement.displace.displace(keep_hard_edges=...)`.
         check: look for folds and self-intersections of the displaced mesh (a report).
         screenshot: render the displaced mesh with the problems highlighted from ``camera``.
         camera: a camera name (default: the first camera).
@@ -1392,7 +1392,7 @@ GENERATORS: dict[str, tuple[str, str, tuple[_Field, ...], Callable | None]] = {
         ),
     ),
 }
-"""Mesh generators: name → (`warpbump.procedural` function, description, parameters, check).
+"""Mesh generators: name → (`warpbump.geometry.procedural` function, description, parameters, check).
 ``rounded_box``, ``torus`` and ``engraved_box`` are for the runner to add to procedural.py."""
 
 
@@ -1430,7 +1430,12 @@ _MESH = _Table(
         ),
         *(
             _Variant(
-                name, "generator", name, params, f"{doc} Built by `warpbump.procedural.{function}`.", check
+                name,
+                "generator",
+                name,
+                params,
+                f"{doc} Built by `warpbump.geometry.procedural.{function}`.",
+                check,
             )
             for name, (function, doc, params, check) in GENERATORS.items()
         ),
@@ -1445,7 +1450,7 @@ _MESH = _Table(
 
 _HEIGHT_PARAMS = {
     "bricks": (
-        "The built-in brick height field (`warpbump.heightfield.demo_height_field(size)`).",
+        "The built-in brick height field (`warpbump.baking.height_normals.demo_height_field(size)`).",
         (_Field("size", _int(16, 8192), 512, "width and height in texels"),),
     ),
     "sinusoid": (
@@ -1519,7 +1524,7 @@ _BAKE = _Table(
         _Field("dither", _Bool(), False, "dither the written 8-bit maps"),
     ),
     build=_build_bake,
-    doc="Bake the high mesh onto the low mesh's UV atlas (`warpbump.bake`); the low mesh is shaded.",
+    doc="Bake the high mesh onto the low mesh's UV atlas (`warpbump.baking.baker`); the low mesh is shaded.",
 )
 
 
@@ -1761,7 +1766,7 @@ _RENDER = _Table(
         *_config_fields(ShadeConfig),
     ),
     validate=_check_render,
-    doc="What to shade and how (`warpbump.shade.ShadeConfig`); every mode is rendered from every "
+    doc="What to shade and how (`warpbump.shading.renderer.ShadeConfig`); every mode is rendered from every "
     "camera view.",
 )
 
@@ -1822,8 +1827,9 @@ _DISPLACE = _Table(
     tag_docs={"height": _HEIGHT_TAG_DOC},
     validate=_check_displace,
     build=_build_displace,
-    doc="Vertex displacement (`warpbump.tessellate`, then `warpbump.displace` along the smoothed "
-    "normals), with the self-intersection diagnostics of `warpbump.intersect`.",
+    doc="Vertex displacement (`warpbump.geometry.tessellate`, then `warpbump.displacement.displace` "
+    "along the smoothed normals), with the self-intersection diagnostics of "
+    "`warpbump.displacement.intersect`.",
 )
 
 _OUTPUT = _Table(
@@ -2156,7 +2162,9 @@ def scene_reference_markdown() -> str:
     return "\n".join(out).rstrip() + "\n"
 
 
-README_BEGIN = "<!-- BEGIN REFERENCE: generated by scripts/write_scene_schema.py from warpbump/scene.py -->"
+README_BEGIN = (
+    "<!-- BEGIN REFERENCE: generated by scripts/write_scene_schema.py from warpbump/scene/format.py -->"
+)
 README_END = "<!-- END REFERENCE -->"
 
 

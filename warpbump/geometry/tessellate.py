@@ -37,8 +37,8 @@ import numbers
 
 import numpy as np
 
+from ..types import InputError, check_integer
 from .mesh import Mesh, weld_positions
-from .types import InputError, check_integer
 
 __all__ = ["DEFAULT_MAX_FACES", "tessellate"]
 

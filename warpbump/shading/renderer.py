@@ -2,7 +2,7 @@
 
 One Warp thread per pixel traces the camera ray to the low mesh and applies the chosen mapping
 mode (`ShadingMode`); `ShadingMode.GROUND_TRUTH` traces the truly displaced micro-mesh instead,
-with real shadow rays, so every mode's error can be measured (`warpbump.report`).
+with real shadow rays, so every mode's error can be measured (`warpbump.shading.compare`).
 
 Conventions: world space = the mesh's object space; the camera is a look-at camera with Z up by
 default; image row 0 is the top; colours are linear. Heights follow CONVENTIONS.md:
@@ -18,16 +18,16 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
-from . import _warp
-from .config import Camera, Light, ShadeConfig
-from .kernels import camera as camera_kernels
-from .kernels import heightmodes
-from .kernels import shade as shade_kernels
-from .mesh import Mesh
-from .tangents import compute_tangents
-from .tessellate import DEFAULT_MAX_FACES
-from .textures import build_max_mip, build_mip_texture
-from .types import (
+from ..config import Camera, Light, ShadeConfig
+from ..geometry.mesh import Mesh
+from ..geometry.tangents import compute_tangents
+from ..geometry.tessellate import DEFAULT_MAX_FACES
+from ..kernels import camera as camera_kernels
+from ..kernels import heightmodes
+from ..kernels import shade as shade_kernels
+from ..runtime.device import resolve_device
+from ..runtime.launch import launch_in_row_chunks
+from ..types import (
     MODES,
     InputError,
     Interpolation,
@@ -39,6 +39,7 @@ from .types import (
     kernel_id,
     values,
 )
+from .textures import build_max_mip, build_mip_texture
 
 MAX_MICRO_FACES = DEFAULT_MAX_FACES
 """The most triangles the ground truth's micro-mesh may have: a larger height map gets fewer
@@ -108,8 +109,8 @@ class SurfaceMaps:
         """Maps derived from one height field on a surface where a texel is `texel_size` mesh
         units wide: the tangent-space normal map (central differences in world units) and the
         horizon map of the displaced surface."""
-        from .heightfield import normals_from_height
-        from .horizon import horizon_map
+        from ..baking.height_normals import normals_from_height
+        from ..baking.horizon import horizon_map
 
         h = np.asarray(height, dtype=np.float32)
         world = h * np.float32(scale)
@@ -159,7 +160,7 @@ class SurfaceMaps:
 
     @staticmethod
     def from_mapset(maps, *, albedo: np.ndarray | None = None) -> SurfaceMaps:  # a bake.MapSet
-        """The maps of an in-memory bake (a `warpbump.bake.MapSet` with a height map), as
+        """The maps of an in-memory bake (a `warpbump.baking.baker.MapSet` with a height map), as
         `warpbump.io.maps.load_maps` reads them from its saved directory — without the files'
         quantisation. `albedo`: (H, W, 3) linear colours or None."""
         if maps.height is None:
@@ -206,7 +207,7 @@ class Renderer:
     def __init__(
         self, mesh: Mesh, maps: SurfaceMaps, *, device: str | None = None, micro_subdivision: int = 2
     ):
-        self.device = _warp.resolve_device(device)
+        self.device = resolve_device(device)
         self.mesh = mesh
         self.maps = _check_maps(maps)
         self.micro_subdivision = micro_subdivision
@@ -307,7 +308,7 @@ class Renderer:
         def launch(row0: int, rows: int) -> None:  # rows row0 … row0 + rows − 1 of the image
             wp.launch(kernel, dim=(rows, camera.width), inputs=[*inputs, row0], outputs=out, device=dev)
 
-        _warp.launch_in_row_chunks(dev, camera.height, launch)
+        launch_in_row_chunks(dev, camera.height, launch)
         wp.synchronize_device(dev)
         elapsed = time.perf_counter() - start
         color, depth, normal, uv, shadow = (a.numpy() for a in out)
@@ -335,7 +336,7 @@ class Renderer:
     def micro_mesh(self) -> dict:
         """The ground truth's displaced micro-mesh on the device (built once)."""
         if self._micro is None:
-            from .microsurface import displaced_micro_mesh, fitting_subdivision
+            from .ground_truth import displaced_micro_mesh, fitting_subdivision
 
             subdivision = fitting_subdivision(
                 self.mesh, self.maps.height.shape, self.micro_subdivision, MAX_MICRO_FACES

@@ -30,10 +30,10 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from ._warp import resolve_device
-from .kernels.heightmodes import max_mip_base_kernel, max_mip_reduce_kernel
-from .kernels.sampling import MipTexture, mip_downsample_kernel
-from .types import BorderMode, InputError
+from ..kernels.heightmodes import max_mip_base_kernel, max_mip_reduce_kernel
+from ..kernels.sampling import MipTexture, mip_downsample_kernel
+from ..runtime.device import resolve_device
+from ..types import BorderMode, InputError
 
 # |n| of every level-0 normal of a normal map must be within this of 1.
 NORMAL_LENGTH_TOLERANCE = 1e-3

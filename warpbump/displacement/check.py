@@ -12,11 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry.mesh import Mesh
+from ..geometry.tessellate import tessellate
+from ..types import IntersectionFlag
 from .displace import DisplacedMesh, displace
 from .intersect import FoldPrediction, IntersectionReport, check_self_intersections, predict_folds
-from .mesh import Mesh
-from .tessellate import tessellate
-from .types import IntersectionFlag
 
 _BROKEN = IntersectionFlag.INTERSECTING | IntersectionFlag.FLIPPED
 

@@ -11,9 +11,10 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from ._warp import launch_in_row_chunks, resolve_device
-from .kernels.horizon import horizon_kernel
-from .types import BorderMode, InputError
+from ..kernels.horizon import horizon_kernel
+from ..runtime.device import resolve_device
+from ..runtime.launch import launch_in_row_chunks
+from ..types import BorderMode, InputError
 
 
 def horizon_map(

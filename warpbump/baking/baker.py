@@ -31,15 +31,15 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import warp as wp
 
-from . import _warp
-from ._transfer import download, upload, upload_many
-from .atlas import Dilation, UVRasterizer, ensure_uvs
-from .config import BakeConfig
-from .kernels import bake as bake_kernels
-from .kernels import raster
-from .mesh import Mesh
-from .tangents import compute_tangents
-from .types import (
+from ..config import BakeConfig
+from ..geometry.atlas import Dilation, UVRasterizer, ensure_uvs
+from ..geometry.mesh import Mesh
+from ..geometry.tangents import compute_tangents
+from ..kernels import bake as bake_kernels
+from ..kernels import raster
+from ..runtime.device import build_mesh, resolve_device
+from ..runtime.transfer import download, upload, upload_many
+from ..types import (
     BakePolicy,
     BakePolicyId,
     GreenConvention,
@@ -49,22 +49,22 @@ from .types import (
     kernel_id,
 )
 
-# (constructor, leaf size) of the high mesh's BVH on CPU / CUDA. On an H100 (BENCHMARKS.md, BVH
+# (constructor, leaf size) of the high mesh's BVH on CPU / CUDA. On an H100 (docs/benchmarks/history.md, BVH
 # table) LBVH builds in 5 ms (1M triangles) / 70 ms (10M) against 30-115 ms / 0.36-1.25 s for
 # cuBQL and 0.4-6.4 s for SAH (a host build); cuBQL and SAH trees trace baking rays 15-38 %
 # faster, which pays for the longer build only beyond ~2G rays (1M) / ~10G rays (10M).
 DEFAULT_BVH = {False: ("sah", 4), True: ("lbvh", 1)}
 # CUDA threads per block of the tracing kernel: on an H100 both the baker's tracing kernel and the
-# bare ray kernel ran 10-12 % faster at 64 than at 256 (BENCHMARKS.md, block sizes; 512 does
+# bare ray kernel ran 10-12 % faster at 64 than at 256 (docs/benchmarks/history.md, block sizes; 512 does
 # not compile: Warp's BVH stacks need more than 48 KiB of shared memory per block).
 TRACE_BLOCK_DIM = 64
 # CUDA threads per block of the per-texel kernels (locate, reduce). Locating needs ~136 registers
 # and a BVH stack per thread, so an SM holds few threads of it; small blocks keep a block's slow
 # texels (many faces, borders) from holding up the rest: locate ran in 7.2 ms at 64 against
-# 13.5 ms at 256 (BENCHMARKS.md, block sizes).
+# 13.5 ms at 256 (docs/benchmarks/history.md, block sizes).
 TEXEL_BLOCK_DIM = 64
 # Layout of a chunk's texels and samples (`kernels.bake.SampleOrder`): (texels whose samples
-# are interleaved, Morton order inside a tile). See BENCHMARKS.md (bake layouts).
+# are interleaved, Morton order inside a tile). See docs/benchmarks/history.md (bake layouts).
 SAMPLE_LANES = 4
 SAMPLE_MORTON = True
 # The per-sample buffers: bytes per sample (face, barycentrics, two ray slots of face,
@@ -132,7 +132,7 @@ def bake(
     width, height = config.size, config.height or config.size
     front, rear = _search_distances(low, config)
     maps = _check_config(config, cage, low)
-    dev = _warp.resolve_device(config.device)
+    dev = resolve_device(config.device)
     _check_memory(width, height, config.samples, dev)
     # Compile (or load from the kernel cache) before the clock starts: throughput numbers should
     # describe tracing, not the one-off JIT.
@@ -366,11 +366,11 @@ def high_mesh_bvh(high: Mesh, config: BakeConfig, device) -> wp.Mesh:
     Raises:
         InputError: bad BVH options, or a BVH this Warp build cannot make.
     """
-    dev = _warp.resolve_device(device)
+    dev = resolve_device(device)
     constructor = config.bvh_constructor or DEFAULT_BVH[dev.is_cuda][0]
     leaf = DEFAULT_BVH[dev.is_cuda][1] if config.bvh_leaf_size is None else config.bvh_leaf_size
     points, indices = upload_many([(high.positions, wp.vec3), (high.faces.reshape(-1), wp.int32)], dev)
-    mesh, mesh.constructor_name = _warp.build_mesh(points, indices, constructor=constructor, leaf_size=leaf)
+    mesh, mesh.constructor_name = build_mesh(points, indices, constructor=constructor, leaf_size=leaf)
     mesh.leaf_size = leaf
     return mesh
 

@@ -19,11 +19,11 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from . import _warp
-from .config import check_image_size
-from .kernels import raster
+from ..config import check_image_size
+from ..kernels import raster
+from ..runtime.device import resolve_device
+from ..types import MIN_UV_AREA, InputError
 from .mesh import Mesh
-from .types import MIN_UV_AREA, InputError
 
 
 # ---------------------------------------------------------------------------------- charts
@@ -217,7 +217,7 @@ class UVRasterizer:
                 f"mesh {mesh.name!r} has UVs outside ±{raster.MAX_FIXED_UV:g} (max |uv| = "
                 f"{np.abs(uv).max():g}); the rasteriser's fixed-point coverage test supports |uv| below that"
             )
-        self.device = _warp.resolve_device(device)
+        self.device = resolve_device(device)
         self.width, self.height, self.samples = int(width), int(height), int(samples)
         n_corners = mesh.n_faces * 3
         uv_points = np.zeros((n_corners, 3), dtype=np.float32)
@@ -391,7 +391,7 @@ class Dilation:
         """
         if padding is not None and padding < 0:
             raise InputError(f"padding must be ≥ 0 texels (or None for the whole image), got {padding}")
-        self.device = _warp.resolve_device(device)
+        self.device = resolve_device(device)
         if isinstance(covered, wp.array):
             if covered.ndim != 2 or covered.dtype != wp.uint8:
                 raise InputError(

@@ -1,22 +1,20 @@
-"""Warp start-up and device selection, in one place.
+"""Warp start-up, device selection and BVH builds, in one place.
 
-Importing this module imports Warp but does not initialise it; `init()` does that once, quietly.
+Importing this module imports Warp but does not initialise it; `init_warp()` does that once, quietly.
 """
 
 from __future__ import annotations
 
 import functools
 import os
-from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 
 import warp as wp
 
-from .types import InputError, check_bvh_options
+from ..types import InputError, check_bvh_options
 
 
 @functools.cache
-def init() -> None:
+def init_warp() -> None:
     """Initialise Warp once per process with warpbump's settings (no banner, no autodiff)."""
     # The CUDA-driver-missing notice on CPU-only machines is a warning; keep the CLI quiet.
     wp.config.log_level = wp.LOG_ERROR
@@ -26,7 +24,6 @@ def init() -> None:
     # Warp's native library prints "Could not find or load the NVIDIA CUDA driver" straight to
     # file descriptor 2 on machines without a GPU; that is the expected case there, so silence
     # just that call.
-    import os
 
     saved = os.dup(2)
     try:
@@ -36,20 +33,6 @@ def init() -> None:
     finally:
         os.dup2(saved, 2)
         os.close(saved)
-
-
-def launch_in_row_chunks(device: wp.context.Device, n_rows: int, launch: Callable[[int, int], None]) -> None:
-    """Run ``launch(row0, rows)`` over rows 0 … n_rows − 1: once on CUDA; on the CPU in chunks of
-    about n_rows / (4 · cores) rows from a thread pool, because Warp runs a CPU launch on one
-    thread but releases the GIL. The kernel must write only its own rows, so the result does
-    not depend on the split."""
-    if device.is_cuda or n_rows <= 1:
-        launch(0, n_rows)
-        return
-    workers = os.cpu_count() or 1
-    chunk = max(1, -(-n_rows // (4 * workers)))
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        list(pool.map(lambda row0: launch(row0, min(chunk, n_rows - row0)), range(0, n_rows, chunk)))
 
 
 def _has_cuda_driver() -> bool:
@@ -71,7 +54,7 @@ def resolve_device(device: str | None = None) -> wp.Device:
     Raises:
         InputError: the device does not exist on this machine.
     """
-    init()
+    init_warp()
     if device is None:
         return wp.get_device()
     if str(device).startswith("cuda") and not wp.is_cuda_available():
@@ -86,7 +69,7 @@ def resolve_device(device: str | None = None) -> wp.Device:
 
 def device_names() -> list[str]:
     """Aliases of every Warp device on this machine ("cpu" first)."""
-    init()
+    init_warp()
     return [d.alias for d in wp.get_devices()]
 
 

@@ -1,4 +1,4 @@
-"""Run a validated scene (`warpbump.scene.load_scene`): bake → shade → displace/check → files.
+"""Run a validated scene (`warpbump.scene.format.load_scene`): bake → shade → displace/check → files.
 
 `run_scene` builds the meshes, gets the maps (bakes them — reusing an up-to-date bake in the
 output directory unless forced — or loads a maps directory, or derives them from a procedural
@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import procedural
-from .mesh import Mesh
-from .scene import HeightSpec, Scene
-from .types import InputError
+from ..geometry import procedural
+from ..geometry.mesh import Mesh
+from ..types import InputError
+from .format import HeightSpec, Scene
 
 Progress = Callable[[str], None]
 
@@ -43,7 +43,7 @@ class RunOptions:
 
 def run_scene(scene: Scene, options: RunOptions | None = None, progress: Progress | None = None) -> dict:
     """Run `scene`; returns the report (also written as report.json). See the module docstring."""
-    from .io.files import check_output_directory, made_directory
+    from ..io.files import check_output_directory, made_directory
 
     options = options or RunOptions()
     say = progress or (lambda _msg: None)
@@ -54,8 +54,8 @@ def run_scene(scene: Scene, options: RunOptions | None = None, progress: Progres
 
 
 def _run(scene: Scene, options: RunOptions, say: Progress, out: Path) -> dict:
-    from .config import Light
-    from .shade import Renderer
+    from ..config import Light
+    from ..shading.renderer import Renderer
 
     timings: dict[str, float] = {}
     report: dict = {
@@ -111,7 +111,7 @@ def _run(scene: Scene, options: RunOptions, say: Progress, out: Path) -> dict:
 def build_mesh(spec) -> Mesh:
     """The mesh of a `MeshSpec`: its file, or its procedural generator with its parameters."""
     if spec.source == "file":
-        from .io.meshes import load_mesh
+        from ..io.meshes import load_mesh
 
         try:
             return load_mesh(spec.file, triangulation=spec.triangulation or "mikktspace")
@@ -127,7 +127,7 @@ def build_mesh(spec) -> Mesh:
 
 def height_field(spec: HeightSpec) -> np.ndarray:
     """The (H, W) float32 height field of a procedural or image `HeightSpec`."""
-    from .heightfield import demo_height_field
+    from ..baking.height_normals import demo_height_field
 
     if spec.source == "bricks":
         return demo_height_field(int(spec.params["size"]))
@@ -137,7 +137,7 @@ def height_field(spec: HeightSpec) -> np.ndarray:
         rows, cols = np.mgrid[:size, :size] / size
         return (0.5 + 0.5 * np.sin(2 * np.pi * pu * cols) * np.cos(2 * np.pi * pv * rows)).astype(np.float32)
     if spec.source == "image":
-        from .io.images import read_image
+        from ..io.images import read_image
 
         img = read_image(spec.file)
         return (img[..., 0] if img.ndim == 3 else img).astype(np.float32)
@@ -152,8 +152,8 @@ def _texel_size(mesh: Mesh, size: int) -> float:
 
 # -------------------------------------------------------------------------------- maps
 def _scene_maps(scene, meshes, out, options, device, say, ground_truth: bool):
-    from .io.maps import baked_for, load_maps
-    from .shade import SurfaceMaps
+    from ..io.maps import baked_for, load_maps
+    from ..shading.renderer import SurfaceMaps
 
     if scene.bake is not None:
         maps_dir = out / "maps"
@@ -167,8 +167,8 @@ def _scene_maps(scene, meshes, out, options, device, say, ground_truth: bool):
             if cached == key:
                 say(f"reusing the bake in {maps_dir} (--force to bake again)")
                 return load_maps(maps_dir), {"source": "bake (reused)", "directory": str(maps_dir)}
-        from .bake import bake
-        from .io.maps import save_maps
+        from ..baking.baker import bake
+        from ..io.maps import save_maps
 
         config = scene.bake.config
         if options.bake_size:
@@ -176,7 +176,7 @@ def _scene_maps(scene, meshes, out, options, device, say, ground_truth: bool):
         if options.device:
             config = dataclasses.replace(config, device=options.device)
         if ground_truth:  # a bake too large for the ground truth's micro-mesh fails before baking
-            from .microsurface import fitting_subdivision
+            from ..shading.ground_truth import fitting_subdivision
 
             shape = (config.height or config.size, config.size)
             fitting_subdivision(meshes[scene.render.mesh], shape, scene.render.config.micro_subdivision)
@@ -210,7 +210,7 @@ def _scene_maps(scene, meshes, out, options, device, say, ground_truth: bool):
     texel = scene.maps.texel_size or _texel_size(mesh, h.shape[1])
     albedo = None
     if scene.material.albedo_texture is not None:
-        from .io.images import read_image
+        from ..io.images import read_image
 
         albedo = read_image(scene.material.albedo_texture)[..., :3].astype(np.float32)
     maps = SurfaceMaps.from_height(
@@ -251,10 +251,10 @@ def _bake_key(scene: Scene, options: RunOptions) -> str:
 
 # ----------------------------------------------------------------------------- render
 def _render_all(scene, renderer, lights, modes, out, artefacts, options, renders, say) -> list[dict]:
-    from .config import Camera
-    from .encoding import linear_to_srgb
-    from .io.files import make_directory
-    from .io.images import write_image
+    from ..config import Camera
+    from ..encoding import linear_to_srgb
+    from ..io.files import make_directory
+    from ..io.images import write_image
 
     output = scene.output
     if options.size:
@@ -300,7 +300,7 @@ def _render_all(scene, renderer, lights, modes, out, artefacts, options, renders
             say(f"rendered {view}: {len(modes)} mode(s)")
             renders[view] = images
             if "sheet" in artefacts and len(images) > 1:
-                from .io.sheets import write_sheet
+                from ..io.sheets import write_sheet
 
                 tiles = [(m, linear_to_srgb(i.color)) for m, i in images.items()]
                 write_sheet(out / f"sheet_{view}.png", tiles, columns=min(4, len(tiles)))
@@ -308,8 +308,8 @@ def _render_all(scene, renderer, lights, modes, out, artefacts, options, renders
 
 
 def _write_aovs(stem: Path, img) -> None:
-    from .io.files import make_directory
-    from .io.images import write_image
+    from ..io.files import make_directory
+    from ..io.images import write_image
 
     make_directory(stem.parent)
     depth = np.where(np.isfinite(img.depth), img.depth, 0.0).astype(np.float32)
@@ -320,7 +320,7 @@ def _write_aovs(stem: Path, img) -> None:
 
 
 def _errors(renders, maps) -> dict:
-    from .report import compare
+    from ..shading.compare import compare
 
     h, w = maps.height.shape
     out = {}
@@ -335,7 +335,7 @@ def _errors(renders, maps) -> dict:
 
 # ---------------------------------------------------------------------------- displace
 def _displace(scene, meshes, maps, out, artefacts, device, say) -> dict:
-    from .displace_check import displace_and_check
+    from ..displacement.check import displace_and_check
 
     spec = scene.displace
     base = meshes[spec.mesh]
@@ -381,7 +381,7 @@ def _displace(scene, meshes, maps, out, artefacts, device, say) -> dict:
             }
         )
         if spec.screenshot:
-            from .viz.intersections import show_diagnostics
+            from ..viz.intersections import show_diagnostics
 
             cam = scene.camera(spec.camera).views()[0]
             show_diagnostics(
@@ -395,7 +395,7 @@ def _displace(scene, meshes, maps, out, artefacts, device, say) -> dict:
             )
             info["screenshot"] = "displace_check.png"
     if "displaced_mesh" in artefacts:
-        from .io.meshes import save_mesh
+        from ..io.meshes import save_mesh
 
         save_mesh(result.mesh, out / f"{spec.mesh}_displaced.ply")
         info["mesh_file"] = f"{spec.mesh}_displaced.ply"
@@ -404,8 +404,8 @@ def _displace(scene, meshes, maps, out, artefacts, device, say) -> dict:
 
 # ----------------------------------------------------------------------------- reports
 def _write_reports(out: Path, report: dict) -> None:
-    from .io.files import atomic_output
-    from .report import markdown_table
+    from ..io.files import atomic_output
+    from ..shading.compare import markdown_table
 
     data = {k: v for k, v in report.items() if k != "errors_markdown"}
     with atomic_output(out / "report.json") as tmp:

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .types import MIN_UV_AREA, InputError
+from ..types import MIN_UV_AREA, InputError
 
 
 @dataclass(eq=False)

@@ -5,7 +5,7 @@ traces it with Warp's BVH. The base mesh is tessellated until every edge spans a
 1/`subdivision` texel of the height map and displaced once per welded position along the base's
 smoothed normal (interpolated over each base face, as the bake measures heights) by
 ``scale · (h(uv) − mid_level)`` (h bilinear, the shader's own reconstruction, through
-`warpbump.displace.displace`) — crack-free across UV seams and chart borders.
+`warpbump.displacement.displace.displace`) — crack-free across UV seams and chart borders.
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ import hashlib
 
 import numpy as np
 
-from .displace import displace
-from .mesh import Mesh
-from .tessellate import DEFAULT_MAX_FACES, tessellate
-from .types import InputError
+from ..displacement.displace import displace
+from ..geometry.mesh import Mesh
+from ..geometry.tessellate import DEFAULT_MAX_FACES, tessellate
+from ..types import InputError
 
 # `fitting_subdivision` estimates the micro-mesh from a tessellation this many times coarser
 # along u and v (so with about 1/16 of the triangles), where the map is large enough for it
@@ -110,9 +110,9 @@ def displaced_micro_mesh(
 ) -> Mesh:
     """The micro-mesh of `base` displaced by `height`.
 
-    `base` is tessellated (`warpbump.tessellate`, conformal, seams and charts kept together) until
+    `base` is tessellated (`warpbump.geometry.tessellate`, conformal, seams and charts kept together) until
     every edge spans at most 1/`subdivision` texel of the height map, then displaced
-    (`warpbump.displace`: once per welded position, along the base's smooth vertex normals
+    (`warpbump.displacement.displace`: once per welded position, along the base's smooth vertex normals
     interpolated over each base face — the bake's ray direction — by
     scale·(h − mid_level) with h bilinear). Because both steps are crack-free, so is the result —
     across UV seams and chart borders too.

@@ -38,8 +38,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mesh import Mesh, angle_weighted_corner_terms, unit_vertex_sums, weld_positions
-from .types import InputError
+from ..geometry.mesh import Mesh, angle_weighted_corner_terms, unit_vertex_sums, weld_positions
+from ..types import InputError
 
 __all__ = ["MODES", "SMOOTH_NORMAL_COS", "DisplacedMesh", "displace"]
 
@@ -150,7 +150,7 @@ def displace(
     if not isinstance(wrap, (bool, np.bool_)):
         raise InputError(f"wrap must be True or False, got {wrap!r}")
     if device is not None:
-        from ._warp import resolve_device
+        from ..runtime.device import resolve_device
 
         resolve_device(device)
     image = _check_map(height, mode)
@@ -293,7 +293,7 @@ def _unique_copies(vertex: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np.n
 
 def _vector_offsets(base, normals, image, scale, mid_level, wrap) -> np.ndarray:
     """(F·3, 3) object-space offset per corner from the tangent-space vector map."""
-    from .tangents import compute_tangents
+    from ..geometry.tangents import compute_tangents
 
     smooth = base.replace(corner_normals=normals[base.faces])
     tangents = compute_tangents(smooth).reshape(-1, 4).astype(np.float64)

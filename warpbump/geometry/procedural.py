@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..types import InputError
 from .mesh import Mesh, angle_weighted_normals
-from .types import InputError
 
 
 def plane(size: float = 1.0, segments: int = 1, *, mirrored_u: bool = False) -> Mesh:

@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..types import MIN_UV_AREA, InputError, TangentBasis
 from .mesh import Mesh
-from .types import MIN_UV_AREA, InputError, TangentBasis
 
 __all__ = [
     "averaged_tbn_tangents",

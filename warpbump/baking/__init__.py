@@ -1,0 +1,3 @@
+"""High → low baking by ray tracing (`baker.bake` → `MapSet`), normals from height fields and
+horizon maps.
+"""

@@ -1,0 +1,1 @@
+"""The `warpbump` command line (`main`)."""

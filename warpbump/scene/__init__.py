@@ -1,0 +1,1 @@
+"""Scene files: the format and its validation (`format`, plain Python) and the runner (`run`)."""
