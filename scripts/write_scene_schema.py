@@ -16,7 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from warpbump.scene.format import readme_with_reference, scene_schema_text
+from warpbump.scene.reference import readme_with_reference, scene_schema_text
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 

@@ -12,6 +12,7 @@ import pytest
 from warpbump.geometry import procedural
 from warpbump.geometry.mesh import Mesh, weld_positions
 from warpbump.scene import format as sc
+from warpbump.scene import load as scene_load
 from warpbump.types import InputError
 
 # (name, mesh, closed) for every generator, at sizes that keep the suite fast
@@ -442,7 +443,7 @@ def test_scene_defaults_build(name, tmp_path):
     path.write_text(
         f'[meshes.m]\ngenerator = "{name}"\n{extra}\n[maps]\nheight = "bricks"\n', encoding="utf-8"
     )
-    scene = sc.load_scene(path)
+    scene = scene_load.load_scene(path)
     mesh = build_mesh(scene.meshes["m"])
     assert mesh.name == "m" and mesh.n_faces > 0
 

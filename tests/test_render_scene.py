@@ -8,7 +8,7 @@ import numpy as np
 
 from warpbump.cli.main import main
 from warpbump.io.images import read_image
-from warpbump.scene.format import load_scene
+from warpbump.scene.load import load_scene
 from warpbump.scene.run import RunOptions, run_scene
 from warpbump.types import ShadingMode
 
@@ -175,8 +175,8 @@ def test_every_bake_setting_and_the_size_override_invalidate_the_cached_maps(tmp
     import dataclasses
 
     from warpbump.config import BakeConfig
-    from warpbump.scene.format import BakeSpec, MeshSpec
     from warpbump.scene.run import _bake_key
+    from warpbump.scene.spec import BakeSpec, MeshSpec
 
     scene = load_scene("scenes/showcase.toml")
     base = _bake_key(scene, RunOptions())

@@ -17,7 +17,12 @@ import pytest
 import tomllib
 
 from warpbump.scene import format as sc
-from warpbump.scene.format import _Locator, load_scene, scene_reference_markdown, scene_schema
+from warpbump.scene import reference as scene_reference
+from warpbump.scene import schema as scene_toolkit
+from warpbump.scene import spec as scene_spec
+from warpbump.scene.load import load_scene
+from warpbump.scene.reference import scene_reference_markdown, scene_schema
+from warpbump.scene.toml_lines import Locator
 from warpbump.types import GreenConvention, InputError, ShadingMode, TangentBasis
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -714,7 +719,7 @@ def test_locator_paths_and_lines():
         '''
     )
     tomllib.loads(text)  # it is valid TOML
-    lines = _Locator(text).lines
+    lines = Locator(text).lines
     expect = {
         ("top",): 1,
         ("quoted.key",): 2,
@@ -742,21 +747,21 @@ def test_locator_paths_and_lines():
     for path, line in expect.items():
         assert lines.get(path) == line, (path, lines.get(path), line)
     assert ("not",) not in lines
-    locator = _Locator(text)
+    locator = Locator(text)
     assert locator.line(("arr", 1, "sub", "missing")) == 13
     assert locator.line(("nothing",)) == 1
 
 
 def test_locator_explicit_header_after_implicit():
     text = "[a.b]\nx = 1\n\n[a]\ny = 2\n"
-    locator = _Locator(text)
+    locator = Locator(text)
     assert locator.line(("a",)) == 4 and locator.line(("a", "b")) == 1 and locator.line(("a", "y")) == 5
 
 
 def test_dotted_path_formatting():
-    assert sc.dotted_path(("cameras", 1, "fov")) == "cameras[1].fov"
-    assert sc.dotted_path(("meshes", "a b", "file")) == 'meshes."a b".file'
-    assert sc.dotted_path(()) == ""
+    assert scene_toolkit.dotted_path(("cameras", 1, "fov")) == "cameras[1].fov"
+    assert scene_toolkit.dotted_path(("meshes", "a b", "file")) == 'meshes."a b".file'
+    assert scene_toolkit.dotted_path(()) == ""
 
 
 # ------------------------------------------------------------------ schema and README in sync
@@ -765,7 +770,7 @@ def test_dotted_path_formatting():
 def test_schema_file_is_current():
     on_disk = (SCENES / "schema.json").read_text(encoding="utf-8")
     assert json.loads(on_disk) == scene_schema(), "run: python scripts/write_scene_schema.py"
-    assert on_disk == sc.scene_schema_text(), "run: python scripts/write_scene_schema.py"
+    assert on_disk == scene_reference.scene_schema_text(), "run: python scripts/write_scene_schema.py"
     assert scene_schema()["$schema"] == "https://json-schema.org/draft/2020-12/schema"
 
 
@@ -795,7 +800,9 @@ def test_readme_lists_every_field():
 
 def test_readme_reference_is_current():
     readme = (SCENES / "README.md").read_text(encoding="utf-8")
-    assert sc.readme_with_reference(readme) == readme, "run: python scripts/write_scene_schema.py"
+    assert scene_reference.readme_with_reference(readme) == readme, (
+        "run: python scripts/write_scene_schema.py"
+    )
     assert scene_reference_markdown() in readme
 
 
@@ -804,7 +811,7 @@ def test_readme_example_validates(tmp_path):
     example = re.search(r"## A full example.*?```toml\n(.*?)```", readme, re.S).group(1)
     s = load_scene(write(tmp_path, example, "example.toml"))
     tables = {k for k, v in tomllib.loads(example).items()}
-    assert tables == {f.name for f in sc._ROOT.fields} - {"maps"}, "the example should use every table"
+    assert tables == {f.name for f in sc.ROOT.fields} - {"maps"}, "the example should use every table"
     assert s.displace is not None and s.bake is not None
 
 
@@ -915,8 +922,8 @@ def test_tables_are_built_from_the_configs():
     from warpbump.config import BakeConfig, ShadeConfig, settings_of
 
     for table, config, own in (
-        (sc._BAKE, BakeConfig, {"high", "low", "cage", "bit_depth", "dither"}),
-        (sc._RENDER, ShadeConfig, {"mesh", "material", "modes"}),
+        (sc.BAKE, BakeConfig, {"high", "low", "cage", "bit_depth", "dither"}),
+        (sc.RENDER, ShadeConfig, {"mesh", "material", "modes"}),
     ):
         keys = [f for f in table.fields if f.name not in own]
         settings = [f for f in settings_of(config) if f.setting.scene]
@@ -924,8 +931,8 @@ def test_tables_are_built_from_the_configs():
         for key, f in zip(keys, settings, strict=True):
             default = f.default.value if isinstance(f.default, enum.Enum) else f.default
             assert (key.default, key.doc, key.default_doc) == (default, f.setting.doc, f.setting.default_doc)
-    assert {f.name for f in dataclasses.fields(sc.OutputSpec)} == {f.name for f in sc._OUTPUT.fields}
-    assert {f.name for f in dataclasses.fields(sc.OrbitSpec)} == {f.name for f in sc._ORBIT.fields}
+    assert {f.name for f in dataclasses.fields(scene_spec.OutputSpec)} == {f.name for f in sc.OUTPUT.fields}
+    assert {f.name for f in dataclasses.fields(scene_spec.OrbitSpec)} == {f.name for f in sc.ORBIT.fields}
 
 
 def test_generator_parameters_match_procedural():

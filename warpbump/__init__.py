@@ -60,7 +60,7 @@ _EXPORTS = {
     "predict_folds": "warpbump.displacement.intersect",
     "displace_and_check": "warpbump.displacement.check",
     # scenes
-    "load_scene": "warpbump.scene.format",
+    "load_scene": "warpbump.scene.load",
     "run_scene": "warpbump.scene.run",
     "RunOptions": "warpbump.scene.run",
 }

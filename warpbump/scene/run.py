@@ -23,7 +23,7 @@ import numpy as np
 from ..geometry import procedural
 from ..geometry.mesh import Mesh
 from ..types import InputError
-from .format import HeightSpec, Scene
+from .spec import HeightSpec, Scene
 
 Progress = Callable[[str], None]
 

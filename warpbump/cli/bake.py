@@ -1,0 +1,82 @@
+"""`warpbump bake --high H --low L --out DIR`: bake a high-poly mesh onto a low-poly mesh's UV atlas."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..config import BakeConfig
+from ..types import GreenConvention, InputError
+from .common import (
+    HelpFormatter,
+    ProgressMeter,
+    add_normal_map_output_options,
+    add_setting_flags,
+    check_png_options,
+    given_settings,
+    int_arg,
+)
+
+
+def add_parser(sub) -> None:
+    bk = sub.add_parser(
+        "bake",
+        help="bake a high-poly mesh onto a low-poly mesh's UV atlas (normal, height, masks)",
+        description="For every texel of the low mesh's UV atlas (and each N×N sub-sample) rays search "
+        "along the low mesh's smoothed normal, in front and behind within --front/--rear (or from a "
+        "--cage towards the low surface), for the closest hit on the high mesh. Writes tangent-space "
+        "(MikkTSpace) and object-space normal maps, a height map (signed distance in mesh units, EXR, "
+        "plus a normalised 16-bit PNG), coverage and miss masks, and bake.json with every setting "
+        "and statistic.",
+        epilog="example:\n"
+        "  warpbump bake --high sculpt.obj --low game.obj --out maps --size 2048 --samples 2",
+        formatter_class=HelpFormatter,
+    )
+    bk.add_argument("--high", required=True, help="high-poly mesh (source of detail)")
+    bk.add_argument("--low", required=True, help="low-poly mesh with UVs (target)")
+    bk.add_argument("--out", "-o", required=True, help="output directory")
+    bk.add_argument(
+        "--cage",
+        default=None,
+        help="cage mesh with the low mesh's topology: rays go from the cage towards the low surface",
+    )
+    add_setting_flags(bk, BakeConfig)
+    add_normal_map_output_options(bk)
+    bk.add_argument("--quiet", "-q", action="store_true", help="no progress display")
+
+
+def cmd_bake(args: argparse.Namespace) -> int:
+    from ..baking.baker import bake
+    from ..io.files import check_output_directory
+    from ..io.maps import save_maps
+    from ..io.meshes import load_mesh
+
+    given = given_settings(args, BakeConfig)
+    if args.padding is not None:
+        given["padding"] = None if str(args.padding).lower() == "full" else int_arg("--padding", args.padding)
+    if not str(args.out).strip():
+        raise InputError("--out must name a directory")
+    check_png_options(args, None)
+    if args.horizon_distance is not None and "horizon" not in (args.maps or ()):
+        raise InputError("--horizon-distance applies to the horizon map: add --maps ... horizon")
+    config = BakeConfig(**given, green=GreenConvention(args.green))
+    out = check_output_directory(args.out)  # before the bake, not after it
+    high = load_mesh(args.high)
+    low = load_mesh(args.low)
+    cage = load_mesh(args.cage) if args.cage else None
+    meter = ProgressMeter("baking", enabled=not args.quiet)
+    maps = bake(high, low, config, cage=cage, progress=meter.update)
+    meter.close()
+    save_maps(maps, out, green=args.green, bit_depth=args.bit_depth, dither=args.dither)
+    i = maps.info
+    print(
+        f"{out}: {i['width']}×{i['height']} × {i['samples_per_texel']} spp, "
+        f"coverage {i['coverage_percent']:.1f}%, "
+        f"miss {i['miss_percent']:.3f}%, {i['rays_cast'] / 1e6:.2f} Mrays in {i['seconds']['total']:.2f} s "
+        f"({i['mrays_per_second']:.2f} Mrays/s) on {i['device']} ({i['device_name']})"
+    )
+    if maps.unwrapped_low is not None:
+        print(f"{out / 'low_unwrapped.obj'}: the low mesh with the xatlas UV atlas these maps use")
+    for warning in i["warnings"]:
+        print(f"warpbump bake: warning: {warning}", file=sys.stderr)
+    return 0
