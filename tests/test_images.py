@@ -398,3 +398,12 @@ def test_srgb_transfer_is_iec_61966_2_1():
     codes = np.round(255 * linear_to_srgb(np.array([0.001, 0.005, 0.01, 0.05, 0.18, 0.5, 1.0])))
     assert codes.tolist() == [3, 16, 25, 63, 118, 188, 255]  # 18 % grey is 118, half is 188
     np.testing.assert_allclose(linear_to_srgb(np.array([-0.5, 2.0])), [0.0, 1.0], atol=1e-7)  # clipped
+
+
+def test_srgb_decode_inverts_the_encode():
+    from warpbump.encoding import linear_to_srgb, srgb_to_linear
+
+    x = np.linspace(0, 1, 1001)
+    np.testing.assert_allclose(srgb_to_linear(linear_to_srgb(x).astype(np.float64)), x, atol=1e-6)
+    assert srgb_to_linear(np.array([188 / 255]))[0] == pytest.approx(0.5029, abs=2e-4)  # 188 ≈ half
+    assert srgb_to_linear(np.zeros(2, np.float32)).dtype == np.float32

@@ -84,10 +84,10 @@ def test_reference_signatures_match_the_functions():
 
 
 def test_public_names_are_the_defining_modules_objects():
-    from warpbump.kernels import frames, heightmodes, sampling
+    from warpbump.kernels import frames, heightmodes, sampling, uvz
 
     assert api.pom_search is heightmodes.pom_search
-    assert api.HeightField is heightmodes.HeightField
+    assert api.HeightField is uvz.HeightField
     assert api.interpolate_frame is frames.interpolate_frame
     assert api.MipTexture is sampling.MipTexture
 

@@ -13,6 +13,7 @@ ROOT = Path(__file__).resolve().parent.parent / "warpbump"
 LAYERS = (
     ("cli",),
     ("scene",),
+    ("jobs",),
     ("viz",),
     ("io",),
     ("shading",),

@@ -22,7 +22,7 @@ from oracles import heightmodes as th
 from warpbump.baking.height_normals import demo_height_field
 from warpbump.config import Camera, Light, ShadeConfig
 from warpbump.geometry import procedural
-from warpbump.kernels.heightmodes import HeightField
+from warpbump.kernels.uvz import HeightField
 from warpbump.shading.renderer import Renderer, SurfaceMaps
 from warpbump.shading.textures import build_max_mip, max_mip_sizes
 from warpbump.types import InputError

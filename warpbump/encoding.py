@@ -90,6 +90,14 @@ def decode_normals(rgb: np.ndarray, green: GreenConvention | str = GreenConventi
     return n.astype(np.float32)
 
 
+def srgb_to_linear(rgb: np.ndarray) -> np.ndarray:
+    """The inverse of `linear_to_srgb` (IEC 61966-2-1): sRGB-encoded values in [0, 1] → linear,
+    for colour textures (albedo) stored as sRGB PNG."""
+    x = np.asarray(rgb)
+    x = x.astype(np.result_type(x.dtype, np.float32), copy=False)  # float32 stays float32
+    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+
+
 def linear_to_srgb(rgb: np.ndarray) -> np.ndarray:
     """The sRGB transfer function (IEC 61966-2-1) for display images; maps are never encoded so."""
     x = np.clip(np.asarray(rgb, dtype=np.float32), 0.0, 1.0)

@@ -13,19 +13,15 @@ import numpy as np
 import warp as wp
 
 from warpbump.kernels.heightmodes import (
-    HeightField,
-    horizon_visibility,
     parallax_limited_uv,
     parallax_uv,
     pom_search,
     raycast_search,
     relief_search,
-    shadow_hard,
-    shadow_soft,
     steep_parallax_search,
-    surface_z,
-    world_to_uvz,
 )
+from warpbump.kernels.shadows import horizon_visibility, shadow_hard, shadow_soft
+from warpbump.kernels.uvz import HeightField, surface_z, world_to_uvz
 
 wp.set_module_options({"enable_backward": False})
 

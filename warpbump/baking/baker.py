@@ -38,6 +38,7 @@ from ..geometry.tangents import compute_tangents
 from ..kernels import bake as bake_kernels
 from ..kernels import raster
 from ..runtime.device import build_mesh, resolve_device
+from ..runtime.launch import cpu_workers
 from ..runtime.transfer import download, upload, upload_many
 from ..types import (
     BakePolicy,
@@ -446,7 +447,7 @@ def _chunking(config: BakeConfig, tile_rows: int, samples_per_tile_row: int, dev
     memory budget (SAMPLE_BYTES per sample); on the CPU there are also enough chunks to keep
     every core busy and report progress."""
     tile = int(bake_kernels.TILE)
-    threads = 1 if dev.is_cuda else int(config.threads or os.cpu_count() or 1)
+    threads = cpu_workers(dev, config.threads)
     if config.chunk_rows is not None:
         return min(max(1, -(-int(config.chunk_rows) // tile)), tile_rows), threads
     budget = CHUNK_BYTES_CUDA if dev.is_cuda else CHUNK_BYTES_CPU

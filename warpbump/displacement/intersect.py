@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import functools
 import math
-import os
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -226,6 +225,7 @@ def check_self_intersections(
 
     from ..kernels import intersect as kern
     from ..runtime.device import build_mesh, resolve_device
+    from ..runtime.launch import cpu_workers
     from ..runtime.transfer import upload_many
 
     dev = resolve_device(device)
@@ -290,7 +290,7 @@ def check_self_intersections(
         if search == "split":
             find_pairs = _find_pairs_split
         else:
-            workers = 1 if dev.is_cuda else int(threads or os.cpu_count() or 1)
+            workers = cpu_workers(dev, threads)
             find_pairs = functools.partial(_find_pairs_fused, workers=workers)
         capacity = int(pair_capacity) if pair_capacity is not None else max(1024, n_faces)
         reruns = 0

@@ -145,7 +145,7 @@ def _load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None 
         InputError: the directory or its height map is missing or unreadable, or a map's size
             is not the height map's.
     """
-    from ..encoding import decode_normals
+    from ..encoding import decode_normals, srgb_to_linear
     from ..shading.renderer import SurfaceMaps
     from ..types import InputError
     from .images import read_image
@@ -220,7 +220,7 @@ def _load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None 
         color = read_image(albedo)
         color = color[..., None].repeat(3, -1) if color.ndim == 2 else color[..., :3]
         if str(albedo).lower().endswith(".png"):
-            color = np.where(color <= 0.04045, color / 12.92, ((color + 0.055) / 1.055) ** 2.4)
+            color = srgb_to_linear(color)
     return SurfaceMaps.from_signed_height(
         h,
         normal_tangent=normals("normal_tangent.png", green),

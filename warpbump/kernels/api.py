@@ -175,7 +175,7 @@ direction (going into the surface, z < 0).
 ``shadow_hard(hf: HeightField, hit_uv: vec2, hit_z: float, light: vec3, steps: int, linear: int) -> float``
     Hard self-shadow (1 lit, 0 shadowed) by marching ``steps`` samples from the hit (uv, z in
     world units) towards the light to the shell top (Policarpo et al. 2005; Tatarchuk 2006);
-    bias SHADOW_BIAS·scale (``heightmodes.SHADOW_BIAS`` = 1e-3). The max mip, if any, skips
+    bias SHADOW_BIAS·scale (``uvz.SHADOW_BIAS`` = 1e-3). The max mip, if any, skips
     samples it proves lit.
 ``shadow_soft(hf: HeightField, hit_uv: vec2, hit_z: float, light: vec3, steps: int,
   softness: float, linear: int) -> float``
@@ -265,23 +265,13 @@ from .encoding import decode_normal, encode_normal, flip_green
 from .frames import interpolate_frame, tangent_to_world, world_to_tangent
 from .heightfield import height_gradient_normal, height_slope
 from .heightmodes import (
-    HeightField,
-    HeightHit,
-    horizon_angle,
-    horizon_visibility,
-    layer_count,
     parallax_limited_uv,
     parallax_uv,
     pom_search,
     raycast_search,
     raycast_step_count,
     relief_search,
-    shadow_hard,
-    shadow_soft,
-    shell_bounds,
     steep_parallax_search,
-    surface_z,
-    world_to_uvz,
 )
 from .horizon import height_at
 from .sampling import (
@@ -300,6 +290,8 @@ from .sampling import (
     wrap_or_clamp,
 )
 from .shade import Light, Surface, blinn_phong
+from .shadows import horizon_angle, horizon_visibility, shadow_hard, shadow_soft
+from .uvz import HeightField, HeightHit, layer_count, shell_bounds, surface_z, world_to_uvz
 
 __all__ = [
     "CameraParams",

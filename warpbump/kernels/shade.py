@@ -14,21 +14,16 @@ from ..types import ShadingModeId, ShadowKind
 from .camera import CameraParams, Ray, camera_ray, plane_hit
 from .frames import interpolate_frame, tangent_to_world
 from .heightmodes import (
-    HeightField,
-    HeightHit,
-    horizon_visibility,
     parallax_limited_uv,
     parallax_uv,
     pom_search,
     raycast_search,
     relief_search,
-    shadow_hard,
-    shadow_soft,
     steep_parallax_search,
-    surface_z,
-    world_to_uvz,
 )
 from .sampling import MipTexture, lod_from_footprint, sample_trilinear, toksvig_exponent
+from .shadows import horizon_visibility, shadow_hard, shadow_soft
+from .uvz import HeightField, HeightHit, surface_z, world_to_uvz
 
 wp.set_module_options({"enable_backward": False})
 

@@ -153,23 +153,15 @@ def _texel_size(mesh: Mesh, size: int) -> float:
 # -------------------------------------------------------------------------------- maps
 def _scene_maps(scene, meshes, out, options, device, say, ground_truth: bool):
     from ..io.maps import baked_for, load_maps
+    from ..jobs import bake_to, up_to_date
     from ..shading.renderer import SurfaceMaps
 
     if scene.bake is not None:
         maps_dir = out / "maps"
         key = _bake_key(scene, options)
-        sidecar = maps_dir / "bake.json"
-        if not options.force and sidecar.exists():
-            try:
-                cached = json.loads(sidecar.read_text()).get("scene_key")
-            except (OSError, ValueError):
-                cached = None
-            if cached == key:
-                say(f"reusing the bake in {maps_dir} (--force to bake again)")
-                return load_maps(maps_dir), {"source": "bake (reused)", "directory": str(maps_dir)}
-        from ..baking.baker import bake
-        from ..io.maps import save_maps
-
+        if not options.force and up_to_date(maps_dir, key):
+            say(f"reusing the bake in {maps_dir} (--force to bake again)")
+            return load_maps(maps_dir), {"source": "bake (reused)", "directory": str(maps_dir)}
         config = scene.bake.config
         if options.bake_size:
             config = dataclasses.replace(config, size=options.bake_size, height=None)
@@ -182,12 +174,17 @@ def _scene_maps(scene, meshes, out, options, device, say, ground_truth: bool):
             fitting_subdivision(meshes[scene.render.mesh], shape, scene.render.config.micro_subdivision)
         cage = meshes[scene.bake.cage] if scene.bake.cage else None
         say(f"baking {scene.bake.high} → {scene.bake.low} at {config.size}² × {config.samples**2} spp")
-        result = bake(meshes[scene.bake.high], meshes[scene.bake.low], config, cage=cage)
-        result.info["scene_key"] = key
-        for warning in result.info["warnings"]:
-            say(f"warning: {warning}")
-        save_maps(
-            result, maps_dir, green=config.green, bit_depth=scene.bake.bit_depth, dither=scene.bake.dither
+        spec = scene.bake
+        result = bake_to(
+            maps_dir,
+            meshes[spec.high],
+            meshes[spec.low],
+            config,
+            key=key,
+            cage=cage,
+            bit_depth=spec.bit_depth,
+            dither=spec.dither,
+            say=say,
         )
         info = {
             k: result.info[k]

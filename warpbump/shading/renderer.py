@@ -23,8 +23,8 @@ from ..geometry.mesh import Mesh
 from ..geometry.tangents import compute_tangents
 from ..geometry.tessellate import DEFAULT_MAX_FACES
 from ..kernels import camera as camera_kernels
-from ..kernels import heightmodes
 from ..kernels import shade as shade_kernels
+from ..kernels.uvz import HeightField
 from ..runtime.device import resolve_device
 from ..runtime.launch import launch_in_row_chunks
 from ..types import (
@@ -246,7 +246,7 @@ class Renderer:
         albedo = self.maps.albedo if self.maps.albedo is not None else np.ones((1, 1, 3), np.float32)
         self._albedo_tex = build_mip_texture(albedo, wrap=self.maps.wrap, device=dev)
         self._height = wp.array(np.ascontiguousarray(h, dtype=np.float32), dtype=float, device=dev)
-        hf = heightmodes.HeightField()
+        hf = HeightField()
         hf.height = self._height
         hf.scale = float(self.maps.scale)
         hf.mid_level = float(self.maps.mid_level)

@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from ..kernels.heightmodes import max_mip_base_kernel, max_mip_reduce_kernel
+from ..kernels.maxmip import max_mip_base_kernel, max_mip_reduce_kernel
 from ..kernels.sampling import MipTexture, mip_downsample_kernel
 from ..runtime.device import resolve_device
 from ..types import BorderMode, InputError

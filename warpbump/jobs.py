@@ -1,0 +1,48 @@
+"""Work that leaves its result in a folder and can tell whether it is already there: the
+"bake unless up to date" step of scene runs (and of batches). A job is keyed by a digest of its
+inputs, which the caller computes (`warpbump.scene.run` hashes the scene's bake table and its
+meshes); the key is recorded in the folder's ``bake.json``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+from .baking.baker import MapSet, bake
+from .config import BakeConfig
+from .geometry.mesh import Mesh
+from .io.maps import save_maps
+
+
+def up_to_date(maps_dir: Path, key: str) -> bool:
+    """Whether `maps_dir` holds a bake whose ``bake.json`` records `key` (an unreadable sidecar
+    counts as not up to date)."""
+    try:
+        return json.loads((Path(maps_dir) / "bake.json").read_text()).get("scene_key") == key
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def bake_to(
+    maps_dir: Path,
+    high: Mesh,
+    low: Mesh,
+    config: BakeConfig,
+    *,
+    key: str,
+    cage: Mesh | None = None,
+    bit_depth: int = 16,
+    dither: bool = False,
+    say: Callable[[str], None] | None = None,
+) -> MapSet:
+    """Bake `high` onto `low` with `config` and write the maps into `maps_dir` (all files or
+    none, `save_maps`), recording `key`; `say` hears the bake's warnings. Returns the MapSet."""
+    result = bake(high, low, config, cage=cage)
+    result.info["scene_key"] = key
+    for warning in result.info["warnings"]:
+        if say is not None:
+            say(f"warning: {warning}")
+    save_maps(result, maps_dir, green=config.green, bit_depth=bit_depth, dither=dither)
+    return result
