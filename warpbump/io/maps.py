@@ -3,17 +3,65 @@ sidecar with every setting, ranges and statistics. All files appear together or 
 
 from __future__ import annotations
 
+import enum
 import json
 import os
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..encoding import encode_normals
-from ..types import GreenConvention
+from ..types import GreenConvention, MapName
 from .files import staged_directory
 from .images import write_image
+
+
+class Encoding(str, enum.Enum):
+    """How a map's values become a file."""
+
+    NORMALS = "normals"
+    """Unit vectors as rgb = n/2 + 1/2, linear PNG at the save's bit depth (CONVENTIONS.md)."""
+    MASK = "mask"
+    """uint8 PNG: 255 where set, or a byte per value (`MapFile.values`)."""
+    SIGNED_DISTANCE = "signed_distance"
+    """Float EXR in mesh units, plus a normalised 16-bit PNG whose range bake.json records."""
+    ANGLES = "angles"
+    """Float EXR in radians, four directions per RGBA file (``horizon_<first>_<last>.exr``)."""
+
+
+@dataclass(frozen=True)
+class MapFile:
+    """One map of a maps directory: the `MapSet` field it holds, its file and its encoding.
+
+    Attributes:
+        name: the `MapName` (or, for ``fallback``, the MapSet field) it stores.
+        file: its file name (for ANGLES, the prefix of its block files).
+        encoding: how its values are written (and read back).
+        green: the save's green convention applies (tangent-space normals only).
+        values: MASK: the byte written for each value of an integer mask.
+        setting: written only where this bake setting is on (else always, when the map exists).
+    """
+
+    name: str
+    file: str
+    encoding: Encoding
+    green: bool = False
+    values: tuple[int, ...] | None = None
+    setting: str | None = None
+
+
+MAP_FILES: tuple[MapFile, ...] = (
+    MapFile(MapName.NORMAL_TANGENT, "normal_tangent.png", Encoding.NORMALS, green=True),
+    MapFile(MapName.NORMAL_OBJECT, "normal_object.png", Encoding.NORMALS),
+    MapFile(MapName.HEIGHT, "height.exr", Encoding.SIGNED_DISTANCE),
+    MapFile(MapName.COVERAGE, "coverage.png", Encoding.MASK, values=(0, 255, 128)),
+    MapFile(MapName.MISS, "miss.png", Encoding.MASK),
+    MapFile("fallback", "fallback.png", Encoding.MASK, setting="closest_if_miss"),
+    MapFile(MapName.HORIZON, "horizon", Encoding.ANGLES),
+)
+"""Every file a bake writes, in the order it writes them; `save_maps` and `load_maps` follow it."""
 
 
 def save_maps(
@@ -24,7 +72,8 @@ def save_maps(
     bit_depth: int = 16,
     dither: bool = False,
 ) -> list[Path]:
-    """Write the maps of `maps` (a `warpbump.baking.baker.MapSet`) into `out_dir`.
+    """Write the maps of `maps` (a `warpbump.baking.baker.MapSet`) into `out_dir`, one
+    `MAP_FILES` row after the other.
 
     Files: ``normal_tangent.png`` and ``normal_object.png`` (PNG, `bit_depth`, linear, `green`
     convention for the tangent map), ``height.exr`` (float, signed mesh units),
@@ -41,44 +90,18 @@ def save_maps(
     out_dir = Path(out_dir)
     green = GreenConvention(green)
     names: list[str] = []
+    info = dict(maps.info)
     with staged_directory(out_dir) as tmp:
 
         def put(name: str, data: np.ndarray, **kwargs) -> None:
             write_image(tmp / name, data, **kwargs)
             names.append(name)
 
-        png = {"bit_depth": bit_depth, "dither": dither}
-        if maps.normal_tangent is not None:
-            put("normal_tangent.png", encode_normals(maps.normal_tangent, green=green), **png)
-        if maps.normal_object is not None:
-            put("normal_object.png", encode_normals(maps.normal_object), **png)
-        info = dict(maps.info)
-        if maps.height is not None:
-            put("height.exr", maps.height.astype(np.float32))
-            lo, hi = info.get("height_range", [float(maps.height.min()), float(maps.height.max())])
-            span = hi - lo
-            h01 = (maps.height - lo) / span if span > 0 else np.full_like(maps.height, 0.5)
-            put("height_normalized.png", np.clip(h01, 0.0, 1.0), bit_depth=16)
-            info["height_normalized"] = {
-                "file": "height_normalized.png",
-                "min": lo,
-                "max": hi,
-                "scale": span,
-                "mid_level": (-lo / span) if span > 0 else 0.5,
-                "meaning": "height_mesh_units = scale * (h01 - mid_level)",
-            }
-        put("coverage.png", np.choose(maps.coverage, [0, 255, 128]).astype(np.uint8))
-        put("miss.png", (maps.miss * 255).astype(np.uint8))
-        if info.get("settings", {}).get("closest_if_miss"):
-            put("fallback.png", (maps.fallback * 255).astype(np.uint8))
-        if maps.horizon is not None:
-            k = maps.horizon.shape[-1]
-            for start in range(0, k, 4):
-                block = maps.horizon[..., start : start + 4]
-                name = f"horizon_{start}_{start + block.shape[-1] - 1}.exr"
-                if block.shape[-1] == 2:  # EXR images here are grey, RGB or RGBA: pad with a zero channel
-                    block = np.concatenate([block, np.zeros_like(block[..., :1])], axis=-1)
-                put(name, block.astype(np.float32))
+        for row in MAP_FILES:
+            data = getattr(maps, str(getattr(row.name, "value", row.name)))
+            if data is None or (row.setting and not info.get("settings", {}).get(row.setting)):
+                continue
+            _WRITERS[row.encoding](row, data, put, info, green=green, bit_depth=bit_depth, dither=dither)
         if getattr(maps, "unwrapped_low", None) is not None:
             from .meshes import save_mesh
 
@@ -89,6 +112,52 @@ def save_maps(
         (tmp / "bake.json").write_text(json.dumps(info, indent=2, default=_json_default) + "\n")
         names.append("bake.json")
     return [out_dir / n for n in names]
+
+
+def _write_normals(row, data, put, info, *, green, bit_depth, dither) -> None:
+    put(
+        row.file,
+        encode_normals(data, green=green if row.green else GreenConvention.GL),
+        bit_depth=bit_depth,
+        dither=dither,
+    )
+
+
+def _write_mask(row, data, put, info, **_) -> None:
+    put(row.file, (np.choose(data, row.values) if row.values else data * 255).astype(np.uint8))
+
+
+def _write_signed_distance(row, data, put, info, **_) -> None:
+    put(row.file, data.astype(np.float32))
+    lo, hi = info.get("height_range", [float(data.min()), float(data.max())])
+    span = hi - lo
+    h01 = (data - lo) / span if span > 0 else np.full_like(data, 0.5)
+    put("height_normalized.png", np.clip(h01, 0.0, 1.0), bit_depth=16)
+    info["height_normalized"] = {
+        "file": "height_normalized.png",
+        "min": lo,
+        "max": hi,
+        "scale": span,
+        "mid_level": (-lo / span) if span > 0 else 0.5,
+        "meaning": "height_mesh_units = scale * (h01 - mid_level)",
+    }
+
+
+def _write_angles(row, data, put, info, **_) -> None:
+    for start in range(0, data.shape[-1], 4):
+        block = data[..., start : start + 4]
+        name = f"{row.file}_{start}_{start + block.shape[-1] - 1}.exr"
+        if block.shape[-1] == 2:  # EXR images here are grey, RGB or RGBA: pad with a zero channel
+            block = np.concatenate([block, np.zeros_like(block[..., :1])], axis=-1)
+        put(name, block.astype(np.float32))
+
+
+_WRITERS = {
+    Encoding.NORMALS: _write_normals,
+    Encoding.MASK: _write_mask,
+    Encoding.SIGNED_DISTANCE: _write_signed_distance,
+    Encoding.ANGLES: _write_angles,
+}
 
 
 def _json_default(value):
@@ -198,7 +267,8 @@ def _load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None 
 
     horizon = None
     # horizon_<first>_<last>.exr blocks as save_maps writes them; other files are not ours
-    named = [(p, re.fullmatch(r"horizon_(\d+)_(\d+)", p.stem)) for p in d.glob("horizon_*.exr")]
+    prefix = next(row.file for row in MAP_FILES if row.encoding == Encoding.ANGLES)
+    named = [(p, re.fullmatch(prefix + r"_(\d+)_(\d+)", p.stem)) for p in d.glob(f"{prefix}_*.exr")]
     blocks = sorted(((int(m[1]), int(m[2]), p) for p, m in named if m and ours(p.name)), key=lambda b: b[0])
     if blocks:
         parts, expected = [], 0
@@ -221,10 +291,14 @@ def _load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None 
         color = color[..., None].repeat(3, -1) if color.ndim == 2 else color[..., :3]
         if str(albedo).lower().endswith(".png"):
             color = srgb_to_linear(color)
+    normal_maps = {  # the NORMALS rows of MAP_FILES, decoded (tangent ones in the bake's green)
+        row.name.value: normals(row.file, green if row.green else "gl")
+        for row in MAP_FILES
+        if row.encoding == Encoding.NORMALS
+    }
     return SurfaceMaps.from_signed_height(
         h,
-        normal_tangent=normals("normal_tangent.png", green),
-        normal_object=normals("normal_object.png", "gl"),
+        **normal_maps,
         horizon=horizon,
         albedo=None if color is None else color.astype(np.float32),
         height_range=height_range,

@@ -22,10 +22,18 @@ from ..types import (
 )
 from .format import MATERIAL, ROOT
 from .schema import NAME, At, Context, config_from_table
-from .spec import MAP_FILES, NAME_PATTERN, DisplaceSpec, OutputSpec, RenderSpec, Scene, mode_maps
+from .spec import NAME_PATTERN, DisplaceSpec, OutputSpec, RenderSpec, Scene, mode_maps
 from .toml_lines import Locator
 
 # ------------------------------------------------------------------ loading
+
+
+def map_file_pattern(name: str) -> str:
+    """The file (a glob for the horizon's blocks) that holds map `name` in a maps directory."""
+    from ..io.maps import MAP_FILES, Encoding
+
+    row = next(r for r in MAP_FILES if r.name == name)
+    return f"{row.file}_*.exr" if row.encoding == Encoding.ANGLES else row.file
 
 
 def load_scene(path) -> Scene:
@@ -111,7 +119,7 @@ def _assemble(v: dict, file: Path, ctx: Context) -> Scene:
             if bake is not None and needed not in bake.config.maps:
                 fail(where, f'mode "{mode}" needs the "{needed}" map: add it to bake.maps')
             if maps is not None and maps.directory is not None and needed != "height":
-                pattern = MAP_FILES[needed]
+                pattern = map_file_pattern(needed)
                 if not any(maps.directory.glob(pattern)):
                     fail(where, f'mode "{mode}" needs {pattern} in {maps.directory}, which has none')
             if maps is not None and maps.height is not None and needed == "normal_object":

@@ -28,12 +28,6 @@ def mode_maps(mode) -> tuple[str, ...]:
     return tuple(name.value for name in MODES[ShadingMode(mode)].reads)
 
 
-MAP_FILES = {
-    "normal_tangent": "normal_tangent.png",
-    "normal_object": "normal_object.png",
-    "horizon": "horizon_*.exr",
-}
-
 ARTEFACTS = {
     "renders": "one image per camera view and mode (`output.format`)",
     "aovs": "depth, world normal, UV and shadow passes (EXR) of every render",
