@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from warpbump.baking import dilation
 from warpbump.geometry import atlas, procedural
 from warpbump.geometry.mesh import Mesh
 from warpbump.types import InputError
@@ -227,7 +228,7 @@ def oracle_nearest_distance(covered: np.ndarray) -> np.ndarray:
 def test_dilation_finds_nearest_covered_texel(device, rng):
     covered = rng.random((40, 56)) < 0.01
     covered[5, 7] = True
-    dil = atlas.Dilation(covered, None, device=device)
+    dil = dilation.Dilation(covered, None, device=device)
     seeds = dil.nearest()
     h, w = covered.shape
     sy, sx = np.divmod(seeds, w)
@@ -244,13 +245,13 @@ def test_dilation_padding_limit_and_no_blending(device):
     img = np.zeros((32, 32, 2), np.float32)
     img[4:10, 4:10] = [1.0, 0.0]
     img[20:28, 12:30] = [0.0, 1.0]
-    out = atlas.dilate(img, covered, 3, device=device)
+    out = dilation.dilate(img, covered, 3, device=device)
     d2 = oracle_nearest_distance(covered)
     filled = (d2 > 0) & (d2 <= 9)
     assert (out[covered] == img[covered]).all()
     assert (out[filled].sum(-1) == 1.0).all()  # every padded texel is exactly A or B, never a blend
     assert (out[d2 > 9] == 0).all()
-    full = atlas.dilate(img[..., 0], covered, None, device=device)
+    full = dilation.dilate(img[..., 0], covered, None, device=device)
     assert full.shape == (32, 32) and set(np.unique(full).tolist()) == {0.0, 1.0}
 
 
@@ -260,7 +261,7 @@ def test_dilation_on_device_arrays_matches_host_arrays(device, rng):
     import warp as wp
 
     covered = rng.random((23, 31)) < 0.05
-    dil = atlas.Dilation(covered, 4, device=device)
+    dil = dilation.Dilation(covered, 4, device=device)
     normals = rng.normal(size=(23, 31, 3)).astype(np.float32)
     heights = rng.normal(size=(23, 31)).astype(np.float32)
     on_device = dil.apply_array(wp.array(normals, dtype=wp.vec3, device=device)).numpy()

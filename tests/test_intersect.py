@@ -13,14 +13,8 @@ import numpy as np
 import pytest
 
 from warpbump.displacement import intersect
-from warpbump.displacement.intersect import (
-    BVH_CONSTRUCTORS,
-    PAIR_SEARCHES,
-    check_self_intersections,
-    face_critical_strength,
-    predict_folds,
-    principal_curvatures,
-)
+from warpbump.displacement.folds import face_critical_strength, predict_folds, principal_curvatures
+from warpbump.displacement.intersect import BVH_CONSTRUCTORS, PAIR_SEARCHES, check_self_intersections
 from warpbump.geometry import procedural
 from warpbump.geometry.mesh import Mesh, weld_positions
 from warpbump.runtime.device import device_names

@@ -41,10 +41,10 @@ _EXPORTS = {
     "tessellate": "warpbump.geometry.tessellate",
     "ensure_uvs": "warpbump.geometry.atlas",
     "rasterize_texels": "warpbump.geometry.atlas",
-    "dilate": "warpbump.geometry.atlas",
     # bake
     "bake": "warpbump.baking.baker",
     "MapSet": "warpbump.baking.baker",
+    "dilate": "warpbump.baking.dilation",
     "normals_from_height": "warpbump.baking.height_normals",
     "save_maps": "warpbump.io.maps",
     "load_maps": "warpbump.io.maps",
@@ -57,7 +57,7 @@ _EXPORTS = {
     # displace and check
     "displace": "warpbump.displacement.displace",
     "check_self_intersections": "warpbump.displacement.intersect",
-    "predict_folds": "warpbump.displacement.intersect",
+    "predict_folds": "warpbump.displacement.folds",
     "displace_and_check": "warpbump.displacement.check",
     # scenes
     "load_scene": "warpbump.scene.load",

@@ -32,7 +32,7 @@ import numpy as np
 import warp as wp
 
 from ..config import BakeConfig
-from ..geometry.atlas import Dilation, UVRasterizer, ensure_uvs
+from ..geometry.atlas import UVRasterizer, ensure_uvs
 from ..geometry.mesh import Mesh
 from ..geometry.tangents import compute_tangents
 from ..kernels import bake as bake_kernels
@@ -49,6 +49,7 @@ from ..types import (
     TangentBasis,
     kernel_id,
 )
+from .dilation import Dilation
 
 # (constructor, leaf size) of the high mesh's BVH on CPU / CUDA. On an H100 (docs/benchmarks/history.md, BVH
 # table) LBVH builds in 5 ms (1M triangles) / 70 ms (10M) against 30-115 ms / 0.36-1.25 s for

@@ -16,7 +16,8 @@ from ..geometry.mesh import Mesh
 from ..geometry.tessellate import tessellate
 from ..types import IntersectionFlag
 from .displace import DisplacedMesh, displace
-from .intersect import FoldPrediction, IntersectionReport, check_self_intersections, predict_folds
+from .folds import FoldPrediction, predict_folds
+from .intersect import IntersectionReport, check_self_intersections
 
 _BROKEN = IntersectionFlag.INTERSECTING | IntersectionFlag.FLIPPED
 
