@@ -27,6 +27,7 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 import warp as wp
@@ -175,7 +176,6 @@ def bake(
     chunk_tiles, threads = _chunking(config, tile_rows, tiles_x * tile * tile * n_samples, dev)
     chunks = [(r, min(chunk_tiles, tile_rows - r)) for r in range(0, tile_rows, chunk_tiles)]
     chunk_texels = chunk_tiles * tiles_x * tile * tile
-    local = threading.local()
     stages = _StageTimer(dev)
     order = bake_kernels.SampleOrder()
     order.lanes = SAMPLE_LANES
@@ -183,47 +183,169 @@ def bake(
     sources = normal_sources(low_arrays, high_bvh, high_normals_wp, config.high_normals == HighNormals.FACE)
     images = texel_images(out)
 
-    def run_chunk(chunk: tuple[int, int]) -> int:
+    launches = _ChunkLaunches(
+        dev=dev,
+        out=out,
+        images=images,
+        low_arrays=low_arrays,
+        uv_layout=uv_layout,
+        high_bvh_id=high_bvh.id,
+        sources=sources,
+        cage_wp=cage_wp,
+        use_cage=use_cage,
+        along_normal=int(cage is None),
+        policy=policy,
+        reject_back=reject_back,
+        closest_if_miss=int(config.closest_if_miss),
+        front=float(front),
+        rear=float(rear),
+        fast_path=fast_path,
+        samples=config.samples,
+        n_samples=n_samples,
+        width=width,
+        height=height,
+        tile=tile,
+        tiles_x=tiles_x,
+        chunk_texels=chunk_texels,
+        order=order,
+        stages=stages,
+    )
+    pooled = threads > 1 and len(chunks) > 1  # CPU worker threads allocate their own buffers
+    if not pooled:
+        # Allocated before the texel kernels' clock starts, as the bare-ray benchmark's buffers
+        # are: a CUDA memory pool hands its unused reserve back at every synchronisation (Warp
+        # keeps CUDA's default release threshold, 0), so these ~1 GB come from the driver anew.
+        launches.preallocate()
+    t_texels = time.perf_counter()
+    _run_chunks(launches, chunks, pooled, threads, progress)
+    wp.synchronize_device(dev)
+    stages.collect()
+    t_trace = time.perf_counter()
+    t_texels = t_trace - t_texels
+
+    result, rays = _finish(out, config, maps, front, rear, width, height, dev)
+    result.info["warnings"] = bake_warnings(result.info)
+    if atlas_info.source == "xatlas":
+        result.unwrapped_low = low
+    t_end = time.perf_counter()
+    seconds = {
+        "total": t_end - t_start,
+        "inputs": t_inputs - t_start,
+        "texels": t_texels,
+        "trace": t_trace - t_start,
+        "finish": t_end - t_trace,
+        "compile": t_compile,
+    }
+    result.info.update(
+        _report(
+            config,
+            front,
+            rear,
+            maps,
+            cage,
+            low,
+            atlas_info,
+            high,
+            high_bvh,
+            dev,
+            rays,
+            stages,
+            len(chunks),
+            threads,
+            seconds,
+        )
+    )
+    return result
+
+
+@dataclass
+class _ChunkLaunches:
+    """What the four launches of every chunk read, set up once per bake (`bake`): the output
+    images, the low mesh's arrays and UV layout, the high BVH, the search settings and the
+    per-thread sample buffers (CPU worker threads allocate their own)."""
+
+    dev: wp.context.Device
+    out: dict[str, wp.array]
+    images: Any  # kernels.bake texel images over `out`
+    low_arrays: dict
+    uv_layout: UVRasterizer
+    high_bvh_id: int
+    sources: Any  # kernels.bake normal sources (low frames, high normals)
+    cage_wp: wp.array
+    use_cage: int
+    along_normal: int  # 1 without a cage: the repair pass may search along the normal again
+    policy: int
+    reject_back: int
+    closest_if_miss: int
+    front: float
+    rear: float
+    fast_path: bool
+    samples: int
+    n_samples: int
+    width: int
+    height: int
+    tile: int
+    tiles_x: int
+    chunk_texels: int
+    order: bake_kernels.SampleOrder
+    stages: _StageTimer
+    local: threading.local = field(default_factory=threading.local)
+
+    def preallocate(self) -> None:
+        """The calling thread's sample buffers, allocated now (before the clock starts)."""
+        self.local.buffers = _sample_buffers(self.chunk_texels, self.n_samples, not self.fast_path, self.dev)
+
+    def run(self, chunk: tuple[int, int]) -> int:
+        """Locate, trace, reduce and repair one chunk of tile rows; returns the image rows done."""
         tile_row0, n_tile_rows = chunk
-        texels = n_tile_rows * tiles_x * tile * tile
-        buffers = getattr(local, "buffers", None)
+        texels = n_tile_rows * self.tiles_x * self.tile * self.tile
+        buffers = getattr(self.local, "buffers", None)
         if buffers is None:
-            buffers = local.buffers = _sample_buffers(chunk_texels, n_samples, not fast_path, dev)
-        n = texels * n_samples
+            buffers = self.local.buffers = _sample_buffers(
+                self.chunk_texels, self.n_samples, not self.fast_path, self.dev
+            )
+        n = texels * self.n_samples
         face, bary = buffers["face"][:n], buffers["bary"][:n]
         rays = ray_slots(*(buffers[k][: 2 * n] for k in ("ray_face", "ray_uv", "ray_t")))
-        sample_rays = buffers["sample_rays"][:n] if not fast_path else buffers["sample_rays"]
+        sample_rays = buffers["sample_rays"][:n] if not self.fast_path else buffers["sample_rays"]
         repair_count, repair_texels = buffers["repair_count"], buffers["repair_texels"]
         # every per-sample kernel starts from the sample's low point and ray normal
-        samples_in = [face, bary, low_arrays["positions"], low_arrays["ray_normals"]]
+        samples_in = [face, bary, self.low_arrays["positions"], self.low_arrays["ray_normals"]]
         # the per-texel kernels read the samples' locations and rays the same way
-        texel_in = [n_samples, tile_row0, order, int(not fast_path)]
-        with stages.time("locate"):
+        texel_in = [self.n_samples, tile_row0, self.order, int(not self.fast_path)]
+        with self.stages.time("locate"):
             tile_faces = buffers["tile_faces"]
             wp.launch(
                 bake_kernels.tile_faces_kernel,
-                dim=n_tile_rows * tiles_x,
-                inputs=[uv_layout.bvh_id, uv_layout.uvs, tile_row0, width, height],
+                dim=n_tile_rows * self.tiles_x,
+                inputs=[self.uv_layout.bvh_id, self.uv_layout.uvs, tile_row0, self.width, self.height],
                 outputs=[tile_faces],
-                device=dev,
+                device=self.dev,
                 block_dim=TEXEL_BLOCK_DIM,
             )
             wp.launch(
                 bake_kernels.locate_samples_kernel,
                 dim=texels,
-                inputs=[uv_layout.bvh_id, uv_layout.uvs, tile_faces, config.samples, tile_row0, order],
-                outputs=[out["coverage"], face, bary],
-                device=dev,
+                inputs=[
+                    self.uv_layout.bvh_id,
+                    self.uv_layout.uvs,
+                    tile_faces,
+                    self.samples,
+                    tile_row0,
+                    self.order,
+                ],
+                outputs=[self.out["coverage"], face, bary],
+                device=self.dev,
                 block_dim=TEXEL_BLOCK_DIM,
             )
-        with stages.time("trace"):
-            if fast_path:
+        with self.stages.time("trace"):
+            if self.fast_path:
                 wp.launch(
                     bake_kernels.trace_rays_kernel,
                     dim=2 * n,
-                    inputs=[*samples_in, high_bvh.id, float(front), float(rear)],
+                    inputs=[*samples_in, self.high_bvh_id, float(self.front), float(self.rear)],
                     outputs=[rays],
-                    device=dev,
+                    device=self.dev,
                     block_dim=TRACE_BLOCK_DIM,
                 )
             else:
@@ -232,29 +354,29 @@ def bake(
                     dim=n,
                     inputs=[
                         *samples_in,
-                        cage_wp,
-                        use_cage,
-                        high_bvh.id,
-                        float(front),
-                        float(rear),
-                        policy,
-                        reject_back,
+                        self.cage_wp,
+                        self.use_cage,
+                        self.high_bvh_id,
+                        float(self.front),
+                        float(self.rear),
+                        self.policy,
+                        self.reject_back,
                     ],
                     outputs=[rays, sample_rays],
-                    device=dev,
+                    device=self.dev,
                     block_dim=TRACE_BLOCK_DIM,
                 )
-        with stages.time("reduce"):
+        with self.stages.time("reduce"):
             repair_count.zero_()
             wp.launch(
                 bake_kernels.reduce_texels_kernel,
                 dim=texels,
-                inputs=[*texel_in, face, bary, rays, sample_rays, sources],
-                outputs=[images, repair_count, repair_texels],
-                device=dev,
+                inputs=[*texel_in, face, bary, rays, sample_rays, self.sources],
+                outputs=[self.images, repair_count, repair_texels],
+                device=self.dev,
                 block_dim=TEXEL_BLOCK_DIM,
             )
-        with stages.time("repair"):
+        with self.stages.time("repair"):
             wp.launch(
                 bake_kernels.repair_texels_kernel,
                 dim=texels,
@@ -266,98 +388,95 @@ def bake(
                     bary,
                     rays,
                     sample_rays,
-                    low_arrays["positions"],
-                    sources,
-                    float(front),
-                    float(rear),
-                    policy,
-                    reject_back,
-                    int(cage is None),
-                    int(config.closest_if_miss),
+                    self.low_arrays["positions"],
+                    self.sources,
+                    float(self.front),
+                    float(self.rear),
+                    self.policy,
+                    self.reject_back,
+                    self.along_normal,
+                    self.closest_if_miss,
                 ],
-                outputs=[images],
-                device=dev,
+                outputs=[self.images],
+                device=self.dev,
             )
-        return min(height, (tile_row0 + n_tile_rows) * tile) - tile_row0 * tile
+        return min(self.height, (tile_row0 + n_tile_rows) * self.tile) - tile_row0 * self.tile
 
-    done = 0
-    pooled = threads > 1 and len(chunks) > 1  # CPU worker threads allocate their own buffers
-    if not pooled:
-        # Allocated before the texel kernels' clock starts, as the bare-ray benchmark's buffers
-        # are: a CUDA memory pool hands its unused reserve back at every synchronisation (Warp
-        # keeps CUDA's default release threshold, 0), so these ~1 GB come from the driver anew.
-        local.buffers = _sample_buffers(chunk_texels, n_samples, not fast_path, dev)
-    t_texels = time.perf_counter()
+
+def _run_chunks(launches: _ChunkLaunches, chunks, pooled: bool, threads: int, progress) -> None:
+    """Every chunk, from a pool of CPU worker threads or, on one thread, one queued ahead of the
+    wait for the previous one (so a CUDA device never idles while the host reports progress)."""
+    done, height = 0, launches.height
     if pooled:
         with ThreadPoolExecutor(max_workers=threads) as pool:
-            for rows in pool.map(run_chunk, chunks):
+            for rows in pool.map(launches.run, chunks):
                 done += rows
                 if progress:
                     progress(done, height)
-    else:
-        # On CUDA the next chunk is queued before waiting for the previous one, so the device
-        # never idles while the host reports progress and launches.
-        in_flight = None  # (event at the end of the last queued chunk, its rows)
-        for chunk in chunks:
-            rows = run_chunk(chunk)
-            marker = wp.get_stream(dev).record_event() if dev.is_cuda else None
-            if in_flight is not None:
-                done += _wait_for_chunk(*in_flight)
-                if progress:
-                    progress(done, height)
-            in_flight = (marker, rows)
-        done += _wait_for_chunk(*in_flight)
-        if progress:
-            progress(done, height)
-    wp.synchronize_device(dev)
-    stages.collect()
-    t_trace = time.perf_counter()
-    t_texels = t_trace - t_texels
+        return
+    in_flight = None  # (event at the end of the last queued chunk, its rows)
+    for chunk in chunks:
+        rows = launches.run(chunk)
+        marker = wp.get_stream(launches.dev).record_event() if launches.dev.is_cuda else None
+        if in_flight is not None:
+            done += _wait_for_chunk(*in_flight)
+            if progress:
+                progress(done, height)
+        in_flight = (marker, rows)
+    done += _wait_for_chunk(*in_flight)
+    if progress:
+        progress(done, height)
 
-    result, rays = _finish(out, config, maps, front, rear, width, height, dev)
-    result.info["warnings"] = bake_warnings(result.info)
-    if atlas_info.source == "xatlas":
-        result.unwrapped_low = low
-    t_end = time.perf_counter()
-    result.info.update(
-        {
-            "settings": _settings(config, front, rear, maps, cage is not None),
-            "low": {
-                "name": low.name,
-                "triangles": low.n_faces,
-                "uv_charts": atlas_info.n_charts,
-                "uv_source": atlas_info.source,
-            },
-            "high": {
-                "name": high.name,
-                "triangles": high.n_faces,
-                "normals": "file"
-                if (config.high_normals == HighNormals.AUTO and high.has_normals)
-                else (
-                    HighNormals.FACE.value
-                    if config.high_normals == HighNormals.FACE
-                    else HighNormals.SMOOTH.value
-                ),
-            },
-            "device": str(dev.alias),
-            "device_name": dev.name,
-            "rays_cast": rays,
-            "seconds": {
-                "total": t_end - t_start,
-                "inputs": t_inputs - t_start,
-                "texels": t_texels,
-                "trace": t_trace - t_start,
-                "finish": t_end - t_trace,
-                "compile": t_compile,
-            },
-            "mrays_per_second": rays / max(t_texels, 1e-9) / 1e6,
-            "bvh": {"constructor": high_bvh.constructor_name, "leaf_size": high_bvh.leaf_size},
-            "kernel_seconds": stages.seconds(),
-            "chunks": len(chunks),
-            "threads": threads,
-        }
-    )
-    return result
+
+def _report(
+    config,
+    front,
+    rear,
+    maps,
+    cage,
+    low,
+    atlas_info,
+    high,
+    high_bvh,
+    dev,
+    rays,
+    stages,
+    n_chunks,
+    threads,
+    seconds,
+) -> dict:
+    """What `MapSet.info` (bake.json) records of a bake beside its maps: the settings as used, the
+    meshes, the device, the rays, the timings (`seconds`) and how the work was split."""
+    return {
+        "settings": _settings(config, front, rear, maps, cage is not None),
+        "low": {
+            "name": low.name,
+            "triangles": low.n_faces,
+            "uv_charts": atlas_info.n_charts,
+            "uv_source": atlas_info.source,
+        },
+        "high": {
+            "name": high.name,
+            "triangles": high.n_faces,
+            "normals": _high_normals_used(config, high),
+        },
+        "device": str(dev.alias),
+        "device_name": dev.name,
+        "rays_cast": rays,
+        "seconds": seconds,
+        "mrays_per_second": rays / max(seconds["texels"], 1e-9) / 1e6,
+        "bvh": {"constructor": high_bvh.constructor_name, "leaf_size": high_bvh.leaf_size},
+        "kernel_seconds": stages.seconds(),
+        "chunks": n_chunks,
+        "threads": threads,
+    }
+
+
+def _high_normals_used(config: BakeConfig, high: Mesh) -> str:
+    """Which high-mesh normals the normal maps carry: "file", "smooth" or "face"."""
+    if config.high_normals == HighNormals.AUTO and high.has_normals:
+        return "file"
+    return HighNormals.FACE.value if config.high_normals == HighNormals.FACE else HighNormals.SMOOTH.value
 
 
 def high_mesh_bvh(high: Mesh, config: BakeConfig, device) -> wp.Mesh:
