@@ -50,7 +50,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 import warp as wp
 
-import warpbump.baking.baker as bake_module
+import warpbump.baking.chunks as chunks_module
 from warpbump.baking.baker import _low_arrays, bake, high_mesh_bvh
 from warpbump.config import BakeConfig
 from warpbump.geometry import procedural
@@ -276,8 +276,8 @@ def bake_rays(low, high_device_mesh, size: int, grid: int, device):
     rasterizer = UVRasterizer(low, size, size, grid, device)
     texels = rasterizer.allocate(size)
     rasterizer.rasterize_rows(0, size, texels)
-    lanes = bake_module.SAMPLE_LANES
-    order = wp.array(tile_order(size, size, bake_module.SAMPLE_MORTON), dtype=wp.int32, device=device)
+    lanes = chunks_module.SAMPLE_LANES
+    order = wp.array(tile_order(size, size, chunks_module.SAMPLE_MORTON), dtype=wp.int32, device=device)
     n_slots = order.shape[0] * grid * grid
     flags = wp.empty(n_slots, dtype=wp.int32, device=device)
     wp.launch(
@@ -313,7 +313,7 @@ def bare_rays_seconds(
 ) -> float:
     """Best time of the bare-ray kernel over all the rays. On CPU the launch is split over as
     many threads as the baker uses (Warp CPU launches release the GIL); on CUDA one launch."""
-    block_dim = block_dim or bake_module.TRACE_BLOCK_DIM  # the baker's, unless a sweep says
+    block_dim = block_dim or chunks_module.TRACE_BLOCK_DIM  # the baker's, unless a sweep says
     n_rays = 2 * origins.shape[0]
     t_out = wp.empty(n_rays, dtype=float, device=device)
     workers = 1 if device.is_cuda else (os.cpu_count() or 1)
@@ -401,10 +401,10 @@ def bench_bake(
 def block_sizes(dev, high, low, config, mesh, origins, directions, report: Report) -> None:
     """Texel-kernel and bare-ray times for several CUDA block sizes of the tracing kernel, then
     of the per-texel kernels (tuning rows)."""
-    default = bake_module.TRACE_BLOCK_DIM, bake_module.TEXEL_BLOCK_DIM
+    default = chunks_module.TRACE_BLOCK_DIM, chunks_module.TEXEL_BLOCK_DIM
     try:
         for block in (64, 128, 256, 512):
-            bake_module.TRACE_BLOCK_DIM = block
+            chunks_module.TRACE_BLOCK_DIM = block
             try:
                 runs = [bake(high, low, config).info for _ in range(2)]
                 bare = bare_rays_seconds(mesh, origins, directions, dev, 3, block_dim=block)
@@ -420,9 +420,9 @@ def block_sizes(dev, high, low, config, mesh, origins, directions, report: Repor
                 seconds_trace_kernel=round(min(r["kernel_seconds"]["trace"] for r in runs), 4),
                 seconds_bare_rays=round(bare, 4),
             )
-        bake_module.TRACE_BLOCK_DIM = default[0]
+        chunks_module.TRACE_BLOCK_DIM = default[0]
         for block in (64, 128, 256):
-            bake_module.TEXEL_BLOCK_DIM = block
+            chunks_module.TEXEL_BLOCK_DIM = block
             runs = [bake(high, low, config).info for _ in range(2)]
             best = min(runs, key=lambda r: r["seconds"]["texels"])
             report.emit(
@@ -434,7 +434,7 @@ def block_sizes(dev, high, low, config, mesh, origins, directions, report: Repor
                 kernel_seconds={k: round(v, 4) for k, v in best["kernel_seconds"].items()},
             )
     finally:
-        bake_module.TRACE_BLOCK_DIM, bake_module.TEXEL_BLOCK_DIM = default
+        chunks_module.TRACE_BLOCK_DIM, chunks_module.TEXEL_BLOCK_DIM = default
 
 
 LAYOUTS = ((1, False), (1, True), (4, False), (4, True), (8, True), (32, False), (32, True))
@@ -443,10 +443,10 @@ LAYOUTS = ((1, False), (1, True), (4, False), (4, True), (8, True), (32, False),
 def layouts(dev, high, low, config, mesh, report: Report) -> None:
     """Texel-kernel times (per kernel) and bare-ray times, both in the same ray order, for
     several sample layouts (`kernels.bake.SampleOrder`: interleaved lanes, Morton tiles)."""
-    default = bake_module.SAMPLE_LANES, bake_module.SAMPLE_MORTON
+    default = chunks_module.SAMPLE_LANES, chunks_module.SAMPLE_MORTON
     try:
         for lanes, morton in LAYOUTS:
-            bake_module.SAMPLE_LANES, bake_module.SAMPLE_MORTON = lanes, morton
+            chunks_module.SAMPLE_LANES, chunks_module.SAMPLE_MORTON = lanes, morton
             runs = [bake(high, low, config).info for _ in range(2)]
             best = min(runs, key=lambda r: r["seconds"]["texels"])
             origins, directions = bake_rays(low, mesh, config.size, config.samples, dev)
@@ -468,7 +468,7 @@ def layouts(dev, high, low, config, mesh, report: Report) -> None:
                 ),
             )
     finally:
-        bake_module.SAMPLE_LANES, bake_module.SAMPLE_MORTON = default
+        chunks_module.SAMPLE_LANES, chunks_module.SAMPLE_MORTON = default
 
 
 def bench_bvh(dev, highs, low, sizes, report: Report, peak: PeakMemory, repeat: int) -> None:

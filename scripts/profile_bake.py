@@ -25,7 +25,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 import warp as wp
 from bench_all import FRONT, REAR, bake_rays, bare_rays_part_kernel, best_time
 
-import warpbump.baking.baker as bake_module
+import warpbump.baking.chunks as chunks_module
 from warpbump.baking.baker import _face_texel_size, _high_normals, _low_arrays, bake, high_mesh_bvh
 from warpbump.config import BakeConfig
 from warpbump.geometry import procedural
@@ -173,7 +173,7 @@ def main() -> None:
     bary = wp.empty(n, dtype=wp.vec2f, device=dev)
     coverage = wp.empty((size, size), dtype=wp.uint8, device=dev)
     ray_t = wp.empty(2 * n, dtype=float, device=dev)
-    rays = bake_module.ray_slots(
+    rays = chunks_module.ray_slots(
         wp.empty(2 * n, dtype=wp.int32, device=dev), wp.empty(2 * n, dtype=wp.vec2f, device=dev), ray_t
     )
     counts = wp.empty(texels, dtype=wp.int32, device=dev)
@@ -189,24 +189,24 @@ def main() -> None:
             strict=True,
         )
     }
-    images = bake_module.texel_images(out)
-    sources = bake_module.normal_sources(la, mesh, high_normals, face_normals=False)
+    images = chunks_module.texel_images(out)
+    sources = chunks_module.normal_sources(la, mesh, high_normals, face_normals=False)
     origins, directions = bake_rays(low, mesh, size, grid, dev)
     n_rays = 2 * origins.shape[0]
     samples_in = [face, bary, la["positions"], la["ray_normals"]]
     order = bk.SampleOrder()
-    order.lanes, order.morton = bake_module.SAMPLE_LANES, int(bake_module.SAMPLE_MORTON)
+    order.lanes, order.morton = chunks_module.SAMPLE_LANES, int(chunks_module.SAMPLE_MORTON)
 
     def launch(kernel, dim, inputs, block=None):
         return lambda: wp.launch(
-            kernel, dim=dim, inputs=inputs, device=dev, block_dim=block or bake_module.TEXEL_BLOCK_DIM
+            kernel, dim=dim, inputs=inputs, device=dev, block_dim=block or chunks_module.TEXEL_BLOCK_DIM
         )
 
     rows = []
     repeat = args.repeat
 
     def measure(name, fn, rays=None, kernel=None, block=None):
-        block = block or bake_module.TEXEL_BLOCK_DIM
+        block = block or chunks_module.TEXEL_BLOCK_DIM
         sec = best_time(fn, dev, repeat)
         row = {"section": "kernel", "name": name, "block": block, "seconds": round(sec, 5)}
         if rays:
@@ -219,7 +219,7 @@ def main() -> None:
         rows.append(row)
         print(json.dumps(row), flush=True)
 
-    tile_faces = bake_module.tile_faces_buffer(texels, dev)
+    tile_faces = chunks_module.tile_faces_buffer(texels, dev)
     tiles = texels // int(bk.TILE_TEXELS)
     measure(
         "tile_faces",

@@ -420,13 +420,13 @@ def test_cage_rays_go_from_cage_to_low(device):
 def test_same_bytes_for_any_chunking_and_sample_layout(device, low, monkeypatch):
     """Chunks, worker threads and the layout of texels and samples in the launches
     (`SAMPLE_LANES`, `SAMPLE_MORTON`) change only where work happens, never the result."""
-    import warpbump.baking.baker as bake_module
+    import warpbump.baking.chunks as chunks_module
 
     high, _ = height_field_grid(50, amp=0.03, k=2)
 
     def run(rows, threads, lanes, morton):
-        monkeypatch.setattr(bake_module, "SAMPLE_LANES", lanes)
-        monkeypatch.setattr(bake_module, "SAMPLE_MORTON", morton)
+        monkeypatch.setattr(chunks_module, "SAMPLE_LANES", lanes)
+        monkeypatch.setattr(chunks_module, "SAMPLE_MORTON", morton)
         config = BakeConfig(
             size=40, samples=2, device=device, chunk_rows=rows, threads=threads, closest_if_miss=True
         )
@@ -483,7 +483,7 @@ def test_located_samples_are_the_rasterizers_bit_for_bit(device, low, size, lane
     sub-sample exactly the rasteriser's face and barycentrics, in any sample layout."""
     import warp as wp
 
-    import warpbump.baking.baker as bake_module
+    import warpbump.baking.chunks as chunks_module
     from warpbump.kernels import bake as bake_kernels
 
     width, height = size
@@ -497,7 +497,7 @@ def test_located_samples_are_the_rasterizers_bit_for_bit(device, low, size, lane
     coverage = wp.empty((height, width), dtype=wp.uint8, device=device)
     face = wp.empty(texels * grid * grid, dtype=wp.int32, device=device)
     bary = wp.empty(texels * grid * grid, dtype=wp.vec2f, device=device)
-    tile_faces = bake_module.tile_faces_buffer(texels, device)
+    tile_faces = chunks_module.tile_faces_buffer(texels, device)
     wp.launch(
         bake_kernels.tile_faces_kernel,
         dim=tiles_x * tiles_y,
