@@ -37,7 +37,8 @@ def main(argv: list[str] | None = None):
     args = parser.parse_args(argv)
 
     sphere = procedural.uv_sphere(1.0, 16, 32)
-    result = wb.displace_and_check(sphere, bands(), scale=args.scale, levels=1, device=args.device)
+    config = wb.DisplaceConfig(levels=1)  # one 1→4 split: the bands are wider than a face
+    result = wb.displace_and_check(sphere, bands(), scale=args.scale, config=config, device=args.device)
     report = result.report
     print(
         f"{result.mesh.n_faces} faces displaced by {args.scale:+g}: "

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from warpbump.config import DisplaceConfig
 from warpbump.displacement.check import displace_and_check
 from warpbump.displacement.intersect import check_self_intersections
 from warpbump.geometry import procedural
@@ -18,7 +19,9 @@ def folded():
     that flip, and (a zero-area sliver per pole) degenerate faces, in different numbers."""
     u = (np.arange(64) + 0.5) / 64
     h = np.tile(0.5 + 0.5 * np.sin(2 * np.pi * 4 * u), (32, 1)).astype(np.float32)
-    return displace_and_check(procedural.uv_sphere(1.0, 12, 24), h, scale=-1.2, levels=1, device="cpu")
+    return displace_and_check(
+        procedural.uv_sphere(1.0, 12, 24), h, scale=-1.2, config=DisplaceConfig(levels=1), device="cpu"
+    )
 
 
 def test_counts_are_the_flags_they_name(folded):
@@ -53,3 +56,14 @@ def test_without_a_height_map_the_mesh_is_checked_as_given():
     result = displace_and_check(box, device="cpu")
     assert result.mesh is box and result.displaced is None and result.prediction is None
     assert not result.broken.any() and result.predicted is None
+
+
+def test_uniform_and_adaptive_tessellation_are_exclusive():
+    from warpbump.types import InputError
+
+    with pytest.raises(InputError, match="not both"):
+        DisplaceConfig(levels=1, edge_length=0.1)
+    with pytest.raises(InputError, match="not both"):
+        DisplaceConfig(levels=0, texel_density=True)
+    with pytest.raises(InputError, match="edge_length must be > 0"):
+        DisplaceConfig(edge_length=0.0)

@@ -115,7 +115,7 @@ def test_engraved_box_and_folds_content():
     assert high.source == "engraved_box" and {"depth", "pattern"} <= set(high.params)
     folds = load_scene(SCENES / "folds.toml")
     d = folds.displace
-    assert d is not None and d.screenshot and d.check and d.camera == folds.cameras[0].name
+    assert d is not None and d.screenshot and d.config.check and d.camera == folds.cameras[0].name
     assert folds.meshes[d.mesh].source == "sphere"
     assert d.height.source == "maps" and folds.maps.height.mid_level == 1.0  # carved inward
 
@@ -661,14 +661,15 @@ def test_displace_with_its_own_height_field_and_no_maps(tmp_path):
     s = load_scene(write(tmp_path, text))
     assert s.render.modes == () and s.maps is None
     d = s.displace
-    assert d.mesh == "s" and d.camera == "camera0" and d.levels is None and d.edge_length == 0.05
+    assert d.mesh == "s" and d.camera == "camera0"
+    assert d.config.levels is None and d.config.edge_length == 0.05
     assert (d.height.source, dict(d.height.params), d.height.scale, d.height.wrap) == (
         "sinusoid",
         {"size": 256, "periods": (8, 4)},
         -0.3,  # displacement may go inward; a shading height field may not
         True,
     )
-    assert d.keep_hard_edges and d.check and not d.screenshot
+    assert d.config.keep_hard_edges and d.config.check and not d.screenshot
     assert_error(
         write(tmp_path, MINIMAL + "scale = -0.3\n"), 6, "maps.scale", "expected a number ≥ 0, got -0.3"
     )

@@ -31,6 +31,7 @@ _EXPORTS = {
     "ShadeConfig": "warpbump.config",
     "Camera": "warpbump.config",
     "Light": "warpbump.config",
+    "DisplaceConfig": "warpbump.config",
     # meshes and images
     "Mesh": "warpbump.geometry.mesh",
     "load_mesh": "warpbump.io.meshes",

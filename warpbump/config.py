@@ -335,6 +335,35 @@ class ShadeConfig:
         _normalise(self)
 
 
+# ------------------------------------------------------------------------------ displace
+
+
+@dataclass(frozen=True)
+class DisplaceConfig:
+    """How a mesh is tessellated, displaced and checked (`warpbump.displacement.check`): uniform
+    `levels`, or adaptive by `edge_length` and/or `texel_density`; none of them displaces the mesh
+    as it is. The height's own scale, mid level and wrapping belong to the height field."""
+
+    levels: int | None = setting(None, "uniform 1→4 subdivisions before displacing", lo=0, hi=8, flag=None)
+    edge_length: float | None = setting(
+        None, "adaptive: split edges longer than this, mesh units", lo=0, lo_open=True, flag=None
+    )
+    texel_density: bool = setting(False, "adaptive: split edges spanning more than one texel", flag=None)
+    keep_hard_edges: bool = setting(True, "recompute normals per smoothing group of the base mesh", flag=None)
+    check: bool = setting(True, "look for folds and self-intersections (a report)", flag=None)
+
+    def __post_init__(self):
+        if self.levels is not None and self.adaptive:
+            raise InputError(self.BOTH)
+        _check(self)
+
+    BOTH = "give levels (uniform) or edge_length / texel_density (adaptive), not both"
+
+    @property
+    def adaptive(self) -> bool:
+        return self.edge_length is not None or self.texel_density
+
+
 # -------------------------------------------------------------------- camera and lights
 
 

@@ -60,6 +60,7 @@ def add_parser(sub) -> None:
 def cmd_check(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from ..config import DisplaceConfig
     from ..displacement.check import displace_and_check
     from ..io.files import atomic_output, check_output_file
     from ..io.meshes import load_mesh, save_mesh
@@ -113,8 +114,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         height,
         scale=args.scale,
         mid_level=mid_level,
-        levels=args.subdivide,
-        edge_length=args.edge_length,
+        config=DisplaceConfig(levels=args.subdivide, edge_length=args.edge_length),
         device=args.device,
     )
     mesh, report = result.mesh, result.report

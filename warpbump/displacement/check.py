@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import DisplaceConfig
 from ..geometry.mesh import Mesh
 from ..geometry.tessellate import tessellate
 from ..types import IntersectionFlag
@@ -74,40 +75,40 @@ def displace_and_check(
     scale: float | None = None,
     mid_level: float = 0.0,
     wrap: bool = True,
-    keep_hard_edges: bool = True,
-    levels: int | None = None,
-    edge_length: float | None = None,
-    texel_density: bool = False,
-    check: bool = True,
+    config: DisplaceConfig | None = None,
     device: str | None = None,
 ) -> DisplacementCheck:
-    """Tessellate `mesh` (by `levels`, `edge_length` in mesh units and/or until every edge spans
-    at most one texel of `height` with `texel_density`), displace it by `height` (H, W) with
-    `scale` mesh units per unit of (h − mid_level), then, with `check`, look for
+    """Tessellate `mesh` as `config` says (`DisplaceConfig`: uniform levels, or until edges are
+    shorter than `edge_length` mesh units and/or span at most one texel of `height`), displace it
+    by `height` (H, W) with `scale` mesh units per unit of (h − mid_level) (`wrap`: the height
+    field tiles), then, with `config.check`, look for
     self-intersections and faces flipped against the undisplaced tessellation and predict folds.
     Without `height` the mesh is checked as given.
 
     Raises:
         InputError: from `tessellate`, `displace` or `check_self_intersections`.
     """
+    config = config or DisplaceConfig()
     displaced = None
     checked = mesh
     if height is not None:
-        density = (height.shape[1], height.shape[0]) if texel_density else None
-        if levels or edge_length or density:
-            mesh = tessellate(mesh, levels=levels or None, edge_length=edge_length, texel_density=density)
+        density = (height.shape[1], height.shape[0]) if config.texel_density else None
+        if config.levels or config.edge_length or density:
+            mesh = tessellate(
+                mesh, levels=config.levels or None, edge_length=config.edge_length, texel_density=density
+            )
         displaced = displace(
             mesh,
             height,
             scale=scale,
             mid_level=mid_level,
             wrap=wrap,
-            keep_hard_edges=keep_hard_edges,
+            keep_hard_edges=config.keep_hard_edges,
             device=device,
         )
         checked = displaced.mesh
     report = prediction = None
-    if check:
+    if config.check:
         report = check_self_intersections(
             checked, reference=None if displaced is None else displaced.base, device=device
         )

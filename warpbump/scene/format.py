@@ -13,7 +13,7 @@ import math
 from collections.abc import Callable
 from types import MappingProxyType
 
-from ..config import BakeConfig, ShadeConfig
+from ..config import BakeConfig, DisplaceConfig, ShadeConfig
 from ..io.meshes import MESH_EXTENSIONS, TRIANGULATIONS
 from ..types import (
     ShadingMode,
@@ -557,7 +557,7 @@ def _check_displace(values, present, at):
     adaptive = values["edge_length"] is not None or values["texel_density"]
     if values["levels"] is not None and adaptive:
         key = "edge_length" if values["edge_length"] is not None else "texel_density"
-        at.child(key).error("give levels (uniform) or edge_length / texel_density (adaptive), not both")
+        at.child(key).error(DisplaceConfig.BOTH)
     if values["levels"] is None and not adaptive:
         at.error("give levels, edge_length or texel_density = true (how to tessellate)")
     if values["camera"] is not None and not values["screenshot"]:
@@ -573,16 +573,7 @@ def _build_displace(values, variant, at):
 DISPLACE = Table(
     (
         Field("mesh", NAME, None, "the mesh to displace", "render.mesh"),
-        Field("levels", integer(0, 8), None, "uniform 1→4 subdivisions before displacing"),
-        Field(
-            "edge_length",
-            Number(0, lo_open=True),
-            None,
-            "adaptive: split edges longer than this, mesh units",
-        ),
-        Field("texel_density", Bool(), False, "adaptive: split edges spanning more than one texel"),
-        Field("check", Bool(), True, "look for folds and self-intersections (a report)"),
-        Field("keep_hard_edges", Bool(), True, "recompute normals per smoothing group of the base mesh"),
+        *config_fields(DisplaceConfig),
         Field("screenshot", Bool(), False, "render the displaced mesh with its problems highlighted"),
         Field("camera", NAME, None, "the camera of the screenshot", "the first camera"),
     ),

@@ -16,7 +16,7 @@ except ModuleNotFoundError:  # Python 3.10
     except ModuleNotFoundError:
         tomllib = None  # type: ignore[assignment]
 
-from ..config import ShadeConfig
+from ..config import DisplaceConfig, ShadeConfig
 from ..types import (
     InputError,
 )
@@ -171,7 +171,8 @@ def _assemble(v: dict, file: Path, ctx: Context) -> Scene:
             d["camera"] = cameras[0].name
         elif d["camera"] not in seen:
             fail(("displace", "camera"), f'unknown camera "{d["camera"]}" (cameras: {", ".join(seen)})')
-        displace = DisplaceSpec(**d)
+        config = config_from_table(DisplaceConfig, d)
+        displace = DisplaceSpec(d["mesh"], d["height"], config, d["screenshot"], d["camera"])
 
     # every mesh is used
     used = (

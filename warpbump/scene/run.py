@@ -355,17 +355,13 @@ def _displace(scene, meshes, maps, out, artefacts, device, say) -> dict:
         scale=scale,
         mid_level=mid,
         wrap=wrap,
-        keep_hard_edges=spec.keep_hard_edges,
-        levels=spec.levels,
-        edge_length=spec.edge_length,
-        texel_density=spec.texel_density,
-        check=spec.check,
+        config=spec.config,
         device=device,
     )
     displaced = result.displaced
     info = {"faces": result.mesh.n_faces, "max_displacement": float(displaced.max_displacement)}
     say(f"displaced {spec.mesh}: {result.mesh.n_faces} faces")
-    if spec.check:
+    if spec.config.check:
         report = result.report
         info.update(
             {

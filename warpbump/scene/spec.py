@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
-from ..config import BakeConfig, SettingField, ShadeConfig, settings_of
+from ..config import BakeConfig, DisplaceConfig, SettingField, ShadeConfig, settings_of
 from ..types import (
     MODES,
     ShadingMode,
@@ -257,22 +257,17 @@ class DisplaceSpec:
     `warpbump.displacement.intersect` (as ``warpbump check`` does). ``height.scale`` may be negative here.
 
     Attributes:
-        texel_density: tessellate until every edge spans at most one texel of the height field.
-        keep_hard_edges: `warpbump.displacement.displace.displace(keep_hard_edges=...)`.
-        check: look for folds and self-intersections of the displaced mesh (a report).
+        config: how to tessellate, displace and check (`DisplaceConfig`; its fields are the
+            table's keys).
         screenshot: render the displaced mesh with the problems highlighted from ``camera``.
         camera: a camera name (default: the first camera).
     """
 
     mesh: str
     height: HeightSpec
-    levels: int | None
-    edge_length: float | None
-    texel_density: bool
-    keep_hard_edges: bool
-    check: bool
-    screenshot: bool
-    camera: str
+    config: DisplaceConfig = field(metadata={"flatten": True})
+    screenshot: bool = False
+    camera: str = ""
 
 
 @dataclass(frozen=True)
