@@ -58,7 +58,19 @@ def test_obj_keeps_seams_and_hard_edges(tmp_path):
     assert mesh.n_vertices == 5  # positions are shared, not split
 
 
-@pytest.mark.parametrize("ext", ["obj", "ply", "glb"])
+def test_every_mesh_format_writes_what_it_reads(tmp_path):
+    """Each row of the format table saves a mesh that loads back with its faces and positions."""
+    from warpbump.io.meshes import MESH_EXTENSIONS, MESH_FORMATS
+
+    assert MESH_EXTENSIONS == tuple(MESH_FORMATS)
+    mesh = procedural.uv_sphere(1, 6, 8)
+    for ext in MESH_FORMATS:
+        back = load_mesh(save_mesh(mesh, tmp_path / f"m{ext}"))
+        assert back.n_faces == mesh.n_faces, ext
+        np.testing.assert_allclose(back.corner_positions(), mesh.corner_positions(), atol=1e-6, err_msg=ext)
+
+
+@pytest.mark.parametrize("ext", ["obj", "ply", "glb", "gltf"])
 def test_round_trip_preserves_corner_data(tmp_path, ext):
     mesh = procedural.box()
     path = save_mesh(mesh, tmp_path / f"box.{ext}")

@@ -20,7 +20,6 @@ from ..geometry.mesh import Mesh, weld_positions
 from ..types import InputError
 from .files import atomic_output, check_input_file
 
-MESH_EXTENSIONS = (".obj", ".ply", ".stl", ".glb", ".gltf")
 TRIANGULATIONS = ("mikktspace", "fan")
 
 
@@ -44,10 +43,7 @@ def load_mesh(path: str | os.PathLike, *, triangulation: str = "mikktspace") -> 
         )
     name = path.stem
     try:
-        if path.suffix.lower() == ".obj":
-            mesh = _load_obj(path, name, triangulation)
-        else:
-            mesh = _load_with_trimesh(path, name)
+        mesh = MESH_FORMATS[path.suffix.lower()][0](path, name, triangulation)
     except InputError:
         raise
     except (ValueError, IndexError, KeyError, TypeError, OSError, UnicodeDecodeError, AttributeError) as exc:
@@ -70,10 +66,7 @@ def save_mesh(mesh: Mesh, path: str | os.PathLike) -> Path:
             f"{', '.join(MESH_EXTENSIONS)}"
         )
     with atomic_output(path) as tmp:
-        if ext == ".obj":
-            tmp.write_text(_format_obj(mesh))
-        else:
-            _to_trimesh(mesh).export(str(tmp), file_type=ext[1:])
+        MESH_FORMATS[ext][1](mesh, tmp, ext)
     return path
 
 
@@ -313,3 +306,31 @@ def _to_trimesh(mesh: Mesh):
 def _one_line(exc: BaseException) -> str:
     text = " ".join(str(exc).split())
     return text or type(exc).__name__
+
+
+# ------------------------------------------------------------------------------ the formats
+
+
+def _save_obj(mesh: Mesh, tmp: Path, ext: str) -> None:
+    tmp.write_text(_format_obj(mesh))
+
+
+def _load_trimesh_format(path: Path, name: str, triangulation: str) -> Mesh:
+    return _load_with_trimesh(path, name)  # trimesh triangulates polygons itself
+
+
+def _save_trimesh_format(mesh: Mesh, tmp: Path, ext: str) -> None:
+    _to_trimesh(mesh).export(str(tmp), file_type=ext[1:])
+
+
+MESH_FORMATS = {
+    ".obj": (_load_obj, _save_obj),
+    ".ply": (_load_trimesh_format, _save_trimesh_format),
+    ".stl": (_load_trimesh_format, _save_trimesh_format),
+    ".glb": (_load_trimesh_format, _save_trimesh_format),
+    ".gltf": (_load_trimesh_format, _save_trimesh_format),
+}
+"""(load, save) per file extension: load(path, name, triangulation) -> Mesh and
+save(mesh, temporary path, extension). A new format is one row (and its functions); the CLI's
+help, the scene format's checks and both functions follow it."""
+MESH_EXTENSIONS = tuple(MESH_FORMATS)
