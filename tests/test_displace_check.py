@@ -67,3 +67,20 @@ def test_uniform_and_adaptive_tessellation_are_exclusive():
         DisplaceConfig(levels=0, texel_density=True)
     with pytest.raises(InputError, match="edge_length must be > 0"):
         DisplaceConfig(edge_length=0.0)
+
+
+def test_the_picture_legend_counts_what_each_colour_shows(folded):
+    """A face both intersecting and flipped is drawn red; the orange row says 'not intersecting'
+    and counts only the faces drawn orange, so neither row contradicts the report's counts."""
+    from warpbump.viz.intersections import face_categories, legend_entries
+
+    flags = folded.report.face_flags
+    rows = dict(
+        (label.rsplit(" (", 1)[0], int(label.rsplit("(", 1)[1][:-1]))
+        for label, _ in legend_entries(face_categories(flags), folded.predicted)
+    )
+    intersecting = (flags & IntersectionFlag.INTERSECTING) != 0
+    flipped = (flags & IntersectionFlag.FLIPPED) != 0
+    assert rows["intersecting"] == folded.report.n_intersecting_faces == intersecting.sum()
+    assert rows["flipped, not intersecting"] == (flipped & ~intersecting).sum() < folded.flipped_faces
+    assert rows["predicted fold"] == folded.predicted.sum()

@@ -20,7 +20,7 @@ from ..types import InputError
 CATEGORIES = [  # (name, colour), in legend order; index = category id
     ("clean", "#b9bec7"),
     ("intersecting", "#d7263d"),
-    ("flipped", "#f49d37"),
+    ("flipped, not intersecting", "#f49d37"),  # a face both is drawn (and counted) as intersecting
     ("degenerate", "#a23b72"),
 ]
 FOLD_COLOUR = "#2e86ab"
@@ -37,6 +37,18 @@ def face_categories(flags: np.ndarray) -> np.ndarray:
     cat[(flags & int(IntersectionFlag.FLIPPED)) != 0] = 2
     cat[(flags & int(IntersectionFlag.INTERSECTING)) != 0] = 1
     return cat
+
+
+def legend_entries(categories: np.ndarray, predicted: np.ndarray | None = None) -> list[list[str]]:
+    """[label, colour] per legend row: each colour's faces, counted as drawn (`face_categories`),
+    then the predicted folds (an overlay, counted on their own) when there are any."""
+    rows = [
+        [f"{name} ({int(np.count_nonzero(categories == k))})", colour]
+        for k, (name, colour) in enumerate(CATEGORIES)
+    ]
+    if predicted is not None and np.any(predicted):
+        rows.append([f"predicted fold ({int(np.count_nonzero(predicted))})", FOLD_COLOUR])
+    return rows
 
 
 def can_show_windows() -> bool:
@@ -130,13 +142,10 @@ def show_diagnostics(
             color="black",
             line_width=2.0,
         )
-    legend = [
-        [f"{name} ({int(np.count_nonzero(cat == k))})", colour] for k, (name, colour) in enumerate(CATEGORIES)
-    ]
+    legend = legend_entries(cat, predicted)
     if predicted is not None and np.any(predicted):
         plotter.add_mesh(poly.extract_cells(np.flatnonzero(predicted)), color=FOLD_COLOUR, opacity=0.45)
-        legend.append([f"predicted fold ({int(np.count_nonzero(predicted))})", FOLD_COLOUR])
-    plotter.add_legend(legend, bcolor="white", face="rectangle", loc="upper left", size=(0.34, 0.22))
+    plotter.add_legend(legend, bcolor="white", face="rectangle", loc="upper left", size=(0.44, 0.2))
     if title:
         plotter.add_text(title, position="lower_left", font_size=10, color="black")
     if camera is not None:
