@@ -63,7 +63,9 @@ def test_folding_displacement_exits_1_with_report_and_screenshot(capsys, tmp_pat
     assert img.shape[0] > 100 and img.std() > 0.05  # a real picture, not a blank frame
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
     reds = (r > 0.3) & (r > 1.8 * g) & (r > 1.5 * b)
-    assert reds.mean() > 0.005  # intersecting faces are drawn red (shaded, so relative redness)
+    h, w = reds.shape
+    reds[: int(0.25 * h), : int(0.5 * w)] = False  # not the legend's text: the faces themselves
+    assert reds.mean() > 0.002  # intersecting faces are drawn red (shaded, so relative redness)
 
 
 def test_check_bad_input(capsys, tmp_path, sphere):
