@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -621,3 +622,13 @@ def test_face_normals_follow_the_high_mesh_facets_outward(device):
     err = angle_deg(face.normal_object, smooth.normal_object)[sel]
     assert 0.1 < err.mean() < 2.0 and err.max() < 8.0, (err.mean(), err.max())
     assert (face.normal_tangent[..., 2][sel] > 0.9).all()
+
+
+def test_progress_counts_rows_up_to_the_image_height(device):
+    """`progress(rows_done, rows_total)` rises to (height, height), one call per chunk."""
+    high, _ = height_field_grid(16)
+    calls = []
+    config = BakeConfig(size=40, height=36, chunk_rows=8, threads=1, device=device)
+    bake(high, procedural.plane(), config, progress=lambda done, total: calls.append((done, total)))
+    assert calls[-1] == (36, 36) and len(calls) == 5  # 8-row tiles: 8 + 8 + 8 + 8 + 4
+    assert all(b[0] > a[0] for a, b in itertools.pairwise(calls))

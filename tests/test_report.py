@@ -44,3 +44,16 @@ def test_identical_images_are_infinitely_close():
     ref = image(rng.uniform(0, 1, (4, 4, 3)), rng.uniform(0, 1, (4, 4, 2)), np.ones((4, 4)))
     m = compare(ref, ref, (16, 16))
     assert m["psnr_db"] == math.inf and m["uv_error_texels_mean"] == 0 and m["shadow_agreement"] == 1
+
+
+def test_the_modes_a_report_renders_are_those_whose_maps_are_there():
+    from warpbump.shading.compare import modes_the_maps_allow
+    from warpbump.shading.renderer import SurfaceMaps
+    from warpbump.types import ShadingMode as M
+
+    h = np.zeros((4, 4), np.float32)
+    bare = modes_the_maps_allow(SurfaceMaps(h, 0.1))  # no normal, object or horizon map
+    assert M.POM in bare and M.NORMAL in bare  # a missing normal map reads as flat
+    assert M.NORMAL_OBJECT not in bare and M.HORIZON not in bare and M.GROUND_TRUTH not in bare
+    full = SurfaceMaps(h, 0.1, normal_object=np.zeros((4, 4, 3), np.float32), horizon=np.zeros((4, 4, 8)))
+    assert modes_the_maps_allow(full) == [m for m in M if m != M.GROUND_TRUTH]

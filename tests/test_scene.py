@@ -973,3 +973,16 @@ def test_generator_limits_are_inclusive_or_strict_as_documented(tmp_path, params
         assert load_scene(path).meshes["a"].source == generator
     else:
         assert "expected" in error_of(path)
+
+
+def test_the_scene_as_data_has_the_configs_settings_as_keys_of_their_tables():
+    """`Scene.as_dict()` (report.json's settings) writes a table's config fields as its own keys,
+    in the config's order, as a scene file has them (no nested "config")."""
+    d = load_scene(SCENES / "showcase.toml").as_dict()
+    assert "config" not in d["bake"] and "config" not in d["render"]
+    assert d["bake"]["size"] == 1024 and d["bake"]["green"] == "gl" and d["render"]["relief_linear"] == 32
+    assert list(d["bake"])[:4] == ["high", "low", "cage", "size"] and list(d["bake"])[-2:] == [
+        "bit_depth",
+        "dither",
+    ]
+    assert "mode" not in d["render"] and "albedo" not in d["render"]  # per mode / the material's

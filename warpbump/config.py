@@ -266,8 +266,6 @@ class BakeConfig:
         if self.padding is not None and self.padding < 0:
             raise InputError(f"padding must be ≥ 0 texels, got {self.padding}")
         check_bvh_options(self.bvh_constructor, self.bvh_leaf_size)
-        if self.horizon_directions < 1 or self.horizon_distance < 1:
-            raise InputError("horizon_directions and horizon_distance must be ≥ 1")
         _check(self)
         _normalise(self)
 
@@ -325,13 +323,9 @@ class ShadeConfig:
     )
 
     def __post_init__(self):
-        if self.interpolation not in values(Interpolation):
-            raise InputError("interpolation must be 'linear' or 'constant'")
-        if self.shadows not in values(Shadows):
-            raise InputError("shadows must be one of none, hard, soft, auto")
-        if self.steps_min < 1 or self.steps_max < self.steps_min:
+        _check(self)  # each field against its Setting; then what relates two fields
+        if self.steps_max < self.steps_min:
             raise InputError("need 1 ≤ steps_min ≤ steps_max")
-        _check(self)
         _normalise(self)
 
 

@@ -226,69 +226,31 @@ def bake(
         "compile": t_compile,
     }
     result.info.update(
-        _report(
-            config,
-            front,
-            rear,
-            maps,
-            cage,
-            low,
-            atlas_info,
-            high,
-            high_bvh,
-            dev,
-            rays,
-            stages,
-            len(chunks),
-            threads,
-            seconds,
-        )
+        {
+            "settings": _settings(config, front, rear, maps, cage is not None),
+            "low": {
+                "name": low.name,
+                "triangles": low.n_faces,
+                "uv_charts": atlas_info.n_charts,
+                "uv_source": atlas_info.source,
+            },
+            "high": {
+                "name": high.name,
+                "triangles": high.n_faces,
+                "normals": _high_normals_used(config, high),
+            },
+            "device": str(dev.alias),
+            "device_name": dev.name,
+            "rays_cast": rays,
+            "seconds": seconds,
+            "mrays_per_second": rays / max(t_texels, 1e-9) / 1e6,
+            "bvh": {"constructor": high_bvh.constructor_name, "leaf_size": high_bvh.leaf_size},
+            "kernel_seconds": stages.seconds(),
+            "chunks": len(chunks),
+            "threads": threads,
+        }
     )
     return result
-
-
-def _report(
-    config,
-    front,
-    rear,
-    maps,
-    cage,
-    low,
-    atlas_info,
-    high,
-    high_bvh,
-    dev,
-    rays,
-    stages,
-    n_chunks,
-    threads,
-    seconds,
-) -> dict:
-    """What `MapSet.info` (bake.json) records of a bake beside its maps: the settings as used, the
-    meshes, the device, the rays, the timings (`seconds`) and how the work was split."""
-    return {
-        "settings": _settings(config, front, rear, maps, cage is not None),
-        "low": {
-            "name": low.name,
-            "triangles": low.n_faces,
-            "uv_charts": atlas_info.n_charts,
-            "uv_source": atlas_info.source,
-        },
-        "high": {
-            "name": high.name,
-            "triangles": high.n_faces,
-            "normals": _high_normals_used(config, high),
-        },
-        "device": str(dev.alias),
-        "device_name": dev.name,
-        "rays_cast": rays,
-        "seconds": seconds,
-        "mrays_per_second": rays / max(seconds["texels"], 1e-9) / 1e6,
-        "bvh": {"constructor": high_bvh.constructor_name, "leaf_size": high_bvh.leaf_size},
-        "kernel_seconds": stages.seconds(),
-        "chunks": n_chunks,
-        "threads": threads,
-    }
 
 
 def _high_normals_used(config: BakeConfig, high: Mesh) -> str:

@@ -51,6 +51,11 @@ class MapFile:
     values: tuple[int, ...] | None = None
     setting: str | None = None
 
+    @property
+    def field(self) -> str:
+        """The `MapSet` field it stores."""
+        return self.name.value if isinstance(self.name, MapName) else self.name
+
 
 MAP_FILES: tuple[MapFile, ...] = (
     MapFile(MapName.NORMAL_TANGENT, "normal_tangent.png", Encoding.NORMALS, green=True),
@@ -98,7 +103,7 @@ def save_maps(
             names.append(name)
 
         for row in MAP_FILES:
-            data = getattr(maps, str(getattr(row.name, "value", row.name)))
+            data = getattr(maps, row.field)
             if data is None or (row.setting and not info.get("settings", {}).get(row.setting)):
                 continue
             _WRITERS[row.encoding](row, data, put, info, green=green, bit_depth=bit_depth, dither=dither)
@@ -292,7 +297,7 @@ def _load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None 
         if str(albedo).lower().endswith(".png"):
             color = srgb_to_linear(color)
     normal_maps = {  # the NORMALS rows of MAP_FILES, decoded (tangent ones in the bake's green)
-        row.name.value: normals(row.file, green if row.green else "gl")
+        row.field: normals(row.file, green if row.green else "gl")
         for row in MAP_FILES
         if row.encoding == Encoding.NORMALS
     }

@@ -55,6 +55,17 @@ def _flip(image: Image, reference: Image, both: np.ndarray) -> float | None:
     return float(mean * both.size / max(both.sum(), 1))
 
 
+def modes_the_maps_allow(maps) -> list[ShadingMode]:
+    """Every mode but the ground truth whose maps `maps` (`SurfaceMaps`) has, by its `MODES` row (a
+    missing normal map reads as the flat normal, so it does not rule a mode out)."""
+    return [
+        m
+        for m in ShadingMode
+        if m != ShadingMode.GROUND_TRUTH
+        and all(n == MapName.NORMAL_TANGENT or getattr(maps, n.value) is not None for n in MODES[m].reads)
+    ]
+
+
 def mode_errors(
     renderer: Renderer,
     camera: Camera,
@@ -66,14 +77,8 @@ def mode_errors(
     camera, lights and settings; returns (metrics per mode, images per mode incl. ground_truth)."""
     import dataclasses
 
-    if modes is None:  # the modes whose maps are all there (a missing normal map reads as flat)
-        maps = renderer.maps
-        modes = [
-            m
-            for m in ShadingMode
-            if m != ShadingMode.GROUND_TRUTH
-            and all(n == MapName.NORMAL_TANGENT or getattr(maps, n.value) is not None for n in MODES[m].reads)
-        ]
+    if modes is None:
+        modes = modes_the_maps_allow(renderer.maps)
     images = {
         "ground_truth": renderer.render(
             camera, lights, dataclasses.replace(config, mode=ShadingMode.GROUND_TRUTH)
