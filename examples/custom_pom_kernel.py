@@ -17,7 +17,7 @@ functions of `warpbump.kernels.api`:
 Everything the kernel reads is built here from public host functions (`procedural.plane`,
 `compute_tangents`, `surface_derivatives`, `camera_params`, `light_struct`), and the normal map
 itself comes from a second small user kernel (``height_gradient_normal``). With the same mesh,
-maps, camera, lights and a `ShadeConfig(mode="pom", mipmaps=False)`, `render_pom` gives the
+maps, camera, lights and a `ShadeConfig(mode="pom", mipmaps=False, base="plane")`, `render_pom` gives the
 built-in `Renderer.render` image to float rounding (``tests/test_kernel_api.py`` checks it).
 
 Run::
@@ -241,12 +241,19 @@ def render_pom(
 
     `config` supplies the same settings the built-in renderer reads (steps_min/steps_max,
     shadows, shadow_steps, softness, ambient, albedo, specular, shininess, background); it must
-    be a ``pom`` config without mip-mapping or Toksvig, which this kernel does not do.
+    be a ``pom`` config on the ``plane`` base without mip-mapping or Toksvig, which this kernel
+    does not do.
     """
-    config = config or ShadeConfig(mode="pom", mipmaps=False)
-    if ShadingMode(config.mode) is not ShadingMode.POM or config.mipmaps or config.toksvig:
+    config = config or ShadeConfig(mode="pom", mipmaps=False, base="plane")
+    if (
+        ShadingMode(config.mode) is not ShadingMode.POM
+        or config.mipmaps
+        or config.toksvig
+        or config.base != "plane"
+    ):
         raise ValueError(
-            "render_pom does POM without mip-mapping: use ShadeConfig(mode='pom', mipmaps=False)"
+            "render_pom does the textbook POM in the tangent plane, without mip-mapping: use "
+            "ShadeConfig(mode='pom', mipmaps=False, base='plane')"
         )
     if config.shadows not in SHADOWS:
         raise ValueError(f"shadows must be one of {', '.join(SHADOWS)}")
@@ -324,7 +331,7 @@ def main(argv: list[str] | None = None) -> Path:
     start = time.perf_counter()
     mesh, maps = make_scene(device=args.device)
     camera = default_camera(args.width, args.height, args.elevation)
-    config = ShadeConfig(mode="pom", mipmaps=False, shadows=args.shadows)
+    config = ShadeConfig(mode="pom", mipmaps=False, base="plane", shadows=args.shadows)
     color = render_pom(mesh, maps, camera, default_lights(), config, device=args.device)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     path = write_image(args.out, linear_to_srgb(color), bit_depth=8)

@@ -1,11 +1,17 @@
-"""Every shading mode against the ray-traced ground truth, on the brick and sinusoid test scenes.
+"""Every shading mode against the truth: flat brick and sinusoid planes, and a curved, seamed sphere.
 
-Renders each mode and `ground_truth` (the displaced micro-mesh, real shadow rays) at 45° and
-15° view elevation and writes, into --out (default out/mode_report):
+Renders each mode and `ground_truth` (the displaced micro-mesh, real shadow rays) and writes,
+into --out (default out/mode_report):
 
-* ``report.md`` and ``report.json``: PSNR, ꟻLIP, hit-UV error in texels, shadow agreement and
-  render time per mode;
+* ``report.md`` and ``report.json``: PSNR, ꟻLIP, hit-UV error in texels, shadow agreement, false
+  shadows and lights, off-chart hits and render time per mode;
 * ``<scene>_<elevation>.png``: the modes side by side, and under each its |colour error| heat map.
+
+The planes (height maps made in memory) are seen at 45° and 15° and compared with `ground_truth`.
+The sphere is baked: a bumpy sphere high mesh (0.05 bumps, 10 per radian, 262k triangles) onto
+an xatlas atlas of a 1,280-triangle icosphere, 512² × 2×2; it is seen at 60° and 15° with the
+light's terminator across the view and compared with a render of the HIGH MESH ITSELF
+(`warpbump.shading.reference`) — and `ground_truth` with it, as one more mode.
 
     python scripts/mode_report.py [--device cuda:0] [--size 320x240] [--out out/mode_report]
 """
@@ -26,8 +32,10 @@ from warpbump.config import Camera, Light, ShadeConfig
 from warpbump.encoding import linear_to_srgb
 from warpbump.geometry import procedural
 from warpbump.io.sheets import heat_map, write_sheet
-from warpbump.shading.compare import markdown_table, mode_errors
+from warpbump.shading.compare import compare, markdown_table, mode_errors, modes_the_maps_allow
+from warpbump.shading.reference import MeshRender
 from warpbump.shading.renderer import Renderer, SurfaceMaps
+from warpbump.types import ShadingMode
 
 
 def scenes(res: int) -> dict[str, np.ndarray]:
@@ -86,11 +94,88 @@ def main() -> None:
             ]
             write_sheet(os.path.join(args.out, f"{key}.png"), tiles, columns=(len(images) + 1) // 2)
             print(md[-1], flush=True)
+    sphere_report(args, width, height, report, md)
     with open(os.path.join(args.out, "report.md"), "w") as fh:
         fh.write("\n".join(md))
     with open(os.path.join(args.out, "report.json"), "w") as fh:
         json.dump(report, fh, indent=2)
     print(f"wrote {args.out}/report.md, report.json and the side-by-side pictures")
+
+
+def bumpy_sphere_pair(res: int):
+    """(high, low, maps): the bumpy sphere baked onto an icosphere's xatlas atlas at res²."""
+    import trimesh
+
+    import warpbump as wb
+    from warpbump.geometry.atlas import ensure_uvs
+    from warpbump.geometry.mesh import Mesh
+
+    high = procedural.bumpy_sphere(256, 512, amplitude=0.05, frequency=10)
+    ico = trimesh.creation.icosphere(3)
+    low, _ = ensure_uvs(
+        Mesh(np.asarray(ico.vertices, float), np.asarray(ico.faces), name="icosphere"),
+        auto_uv=True,
+        resolution=res,
+    )
+    maps = (*wb.BakeConfig().maps, "horizon")
+    config = wb.BakeConfig(size=res, samples=2, front=0.11, rear=0.11, maps=maps, horizon_directions=16)
+    return high, low, wb.bake(high, low, config)
+
+
+def sphere_report(args, width: int, height: int, report: dict, md: list[str]) -> None:
+    """The curved, seamed subject: every mode (searches with hard shadows) and ground_truth
+    against the high mesh, at 60° and 15°."""
+    res = 512
+    high, low, baked = bumpy_sphere_pair(res)
+    maps = SurfaceMaps.from_mapset(baked)
+    renderer = Renderer(low, maps, device=args.device)
+    truth_renderer = MeshRender(high, device=args.device)
+    light = (1.0, -0.25, 0.15)
+    lights = [Light(direction=light)]
+    chart = baked.coverage > 0
+    md += [
+        "",
+        "## A curved, seamed subject against the high mesh itself",
+        "",
+        f"Bumpy sphere (262k triangles, bumps 0.05, 10 per radian) baked at {res}² × 2×2 onto an "
+        "xatlas atlas of a 1,280-triangle icosphere; light (1, −0.25, 0.15), its terminator across "
+        "the view; searches with hard shadows on the `mesh` base (default) and the `plane` base "
+        "(the textbook methods); reference: a render of the high mesh (`shading.reference`). "
+        "False shadows/lights leave out the reference's own terminator (|n·l| < 0.02).",
+        "",
+    ]
+    for elevation in (60, 15):
+        e = np.radians(elevation)
+        cam = Camera(position=(0.0, -3.2 * np.cos(e), 3.2 * np.sin(e)), fov=40, width=width, height=height)
+        truth = truth_renderer.render(cam, lights, ShadeConfig())
+        images, metrics = {}, {}
+        modes = [ShadingMode.GROUND_TRUTH, *modes_the_maps_allow(maps)]
+        for base in ("mesh", "plane"):
+            for mode in modes:
+                if base == "plane" and mode not in SEARCHES:
+                    continue
+                key = mode.value if base == "mesh" else f"{mode.value} (plane)"
+                shadows = "hard" if mode in SEARCHES else "auto"
+                img = renderer.render(cam, lights, ShadeConfig(mode=mode, base=base, shadows=shadows))
+                images[key] = img
+                metrics[key] = compare(img, truth, (res, res), light=light, chart=chart)
+        name = f"sphere_{elevation}"
+        report[name] = metrics
+        md.append(
+            markdown_table(metrics, f"bumpy sphere, {elevation}° elevation ({truth.info['device_name']})")
+        )
+        tiles = [("high mesh", linear_to_srgb(truth.color))] + [
+            (m, linear_to_srgb(i.color)) for m, i in images.items()
+        ]
+        tiles += [
+            (f"|error| {m}", heat_map(np.abs(i.color - truth.color).max(axis=-1), 0.25))
+            for m, i in images.items()
+        ]
+        write_sheet(os.path.join(args.out, f"{name}.png"), tiles, columns=(len(tiles) + 1) // 2)
+        print(md[-1], flush=True)
+
+
+SEARCHES = (ShadingMode.STEEP_PARALLAX, ShadingMode.POM, ShadingMode.RELIEF, ShadingMode.DISPLACEMENT_RAYCAST)
 
 
 if __name__ == "__main__":

@@ -149,7 +149,7 @@ def test_example_matches_builtin_pom(example, scenes, device, case):
     if spec.get("samples", 1) > 1:
         camera = dataclasses.replace(camera, samples=spec["samples"])
     lights = [*example.default_lights(), Light(direction=(-0.3, 0.8, 0.4), color=(0.2, 0.3, 0.5))]
-    config = ShadeConfig(mode="pom", mipmaps=False, **spec["config"])
+    config = ShadeConfig(mode="pom", mipmaps=False, base="plane", **spec["config"])
     ours = example.render_pom(mesh, maps, camera, lights, config, device=device)
     builtin = renderer.render(camera, lights, config).color
     diff = float(np.abs(ours.astype(np.float64) - builtin).max())
@@ -161,7 +161,11 @@ def test_example_matches_builtin_pom(example, scenes, device, case):
 def test_example_rejects_settings_it_does_not_implement(example, scenes):
     mesh, maps, _ = scenes("cpu")
     camera = example.default_camera(8, 6)
-    for config in (ShadeConfig(mode="pom"), ShadeConfig(mode="relief", mipmaps=False)):
+    for config in (
+        ShadeConfig(mode="pom"),
+        ShadeConfig(mode="relief", mipmaps=False),
+        ShadeConfig(mode="pom", mipmaps=False),  # the mesh base
+    ):
         with pytest.raises(ValueError):
             example.render_pom(mesh, maps, camera, example.default_lights(), config, device="cpu")
 

@@ -8,8 +8,11 @@ barycentrics: b0 weighs corner 0, b1 corner 1) → UV, per-pixel MikkTSpace fram
 `kernels.shade.shade_kernel` defines it → Blinn-Phong with ambient and the albedo texture →
 the average of the n×n sub-samples. The height-field searches, shadows and horizon lookups are the
 oracles of tests/test_heightmodes.py, imported. `ShadingMode.GROUND_TRUTH` is mirrored from
-`ground_truth_kernel`: brute force against the triangles of `microsurface.displaced_micro_mesh`,
-its smooth normals, any-hit shadow rays from the point offset along the facing geometric normal.
+`ground_truth_kernel`: brute force against the triangles of
+`ground_truth.displaced_micro_mesh`, the tangent-space normal map decoded in the low mesh's frame at
+each hit's base point (the point of its micro face's base face with the hit's uv) or, without a
+map, the micro-mesh's smooth normals, any-hit shadow rays from the point offset along the facing
+geometric normal.
 Every texture is sampled bilinearly at level 0 (`ShadeConfig(mipmaps=False)`).
 
 Exactness. Colour and every AOV (depth, normal, uv, shadow) must agree within 1e-4 on every
@@ -122,7 +125,9 @@ def scene(name: str) -> Scene:
     """The two test scenes. `plane`: procedural.plane(2, 1) (two triangles), h raised and carved
     (mid_level 0.5), with an object-space normal map; `bent`: `bent_plane`, h carved in
     (mid_level 1). Both: a 24×24 tiling height field and a smooth 16×20 albedo map. `mirror`:
-    `mirrored_strip` with non-square 16×32 maps (height raised and carved, an object-space map)."""
+    `mirrored_strip` with non-square 16×32 maps (height raised and carved, an object-space map).
+    `bare`: the plane scene without its tangent-space normal map (the ground truth's micro-mesh
+    normals)."""
     h = smooth_height(SIZE, SIZE, seed=3).astype(np.float32)
     rng = np.random.default_rng(7)
     albedo = (0.25 + 0.6 * bilinear(rng.random((4, 5, 3)), _texel_uvs(16, 20), True)).astype(np.float32)
@@ -136,6 +141,8 @@ def scene(name: str) -> Scene:
     if name == "bent":
         maps = SurfaceMaps.from_height(h, 0.15, 2.0 / SIZE, mid_level=1.0, albedo=albedo, device="cpu")
         return Scene(bent_plane(), maps)
+    if name == "bare":  # the plane without a tangent-space normal map
+        return Scene(procedural.plane(2.0, 1), replace(scene("plane").maps, normal_tangent=None))
     if name == "bricks":
         # the brick wall the stored golden images once showed, at BRICKS² texels
         bricks = demo_height_field(BRICKS)
@@ -183,6 +190,7 @@ LAMP = Light(position=(-1.1, 0.8, 0.9), color=(0.5, 0.6, 0.9))
 LIGHTS = (SUN, LAMP)
 BASE = ShadeConfig(
     mipmaps=False,
+    base="plane",  # the textbook tangent-plane methods; the mesh base: tests/test_onmesh.py
     background=(0.05, 0.1, 0.15),
     ambient=(0.1, 0.09, 0.08),
     micro_subdivision=MICRO_SUBDIVISION,
@@ -250,6 +258,7 @@ CASES = [
     _case("mirror_pom_hard", "mirror", STRIP, mode=MODE.POM, shadows="hard"),
     _case("mirror_relief_soft", "mirror", STRIP, mode=MODE.RELIEF, shadows="soft"),
     _case("mirror_ground_truth", "mirror", STRIP, mode=MODE.GROUND_TRUTH),
+    _case("bare_ground_truth", "bare", mode=MODE.GROUND_TRUTH),
 ]
 CASE_BY_NAME = {c.name: c for c in CASES}
 
@@ -268,7 +277,7 @@ class Data:
     pu: np.ndarray  # (F, 3) ∂P/∂u
     pv: np.ndarray  # (F, 3) ∂P/∂v
     field: object  # test_heightmodes.Field: height, scale, mid_level, wrap
-    normal_map: np.ndarray
+    normal_map: np.ndarray | None
     object_map: np.ndarray | None
     albedo: np.ndarray | None
     horizon: np.ndarray
@@ -289,7 +298,7 @@ def data(name: str) -> Data:
         pu=f32(pu),
         pv=f32(pv),
         field=th.Field(maps.height, maps.scale, maps.mid_level, int(maps.wrap), "cpu"),
-        normal_map=f32(maps.normal_tangent),
+        normal_map=None if maps.normal_tangent is None else f32(maps.normal_tangent),
         object_map=None if maps.normal_object is None else f32(maps.normal_object),
         albedo=None if maps.albedo is None else f32(maps.albedo),
         horizon=f32(maps.horizon),
@@ -313,6 +322,7 @@ def micro(name: str) -> dict:
         "tri_p": f32(mm.corner_positions()),
         "tri_uv": f32(mm.corner_uvs),
         "tri_n": f32(mm.corner_normals),
+        "base_face": mm.face_polygons,
         "offset": float(np.float32(1e-5 * max(mm.diagonal(), 1e-12))),
     }
 
@@ -476,6 +486,14 @@ def o_interpolate_frame(n: np.ndarray, t: np.ndarray, b0: float, b1: float):
     tt = t4[:3]
     b = np.cross(nn, tt) * (-1.0 if t4[3] < 0.0 else 1.0)
     return tt, b, nn
+
+
+def o_base_frame(d: Data, face: int, uv: np.ndarray):
+    """The low mesh's frame (`o_interpolate_frame`) at the point of low face `face` whose UV is
+    `uv`: its barycentrics from the face's UV triangle, b0·uv0 + b1·uv1 + b2·uv2 = uv."""
+    t = d.tri_uv[face]
+    b0, b1 = np.linalg.solve(np.stack([t[0] - t[2], t[1] - t[2]], axis=1), uv - t[2])
+    return o_interpolate_frame(d.tri_n[face], d.tri_t[face], b0, b1)
 
 
 def o_tangent_to_world(frame, n_ts: np.ndarray) -> np.ndarray:
@@ -855,8 +873,10 @@ def o_shade_kernel(case: Case):
 
 
 def o_ground_truth_kernel(case: Case):
-    """`ground_truth_kernel`: camera rays against the micro-mesh; uv and normalize(smooth normals)
-    interpolated; geometric normal flipped towards the ray; per light: 0 if geo·l ≤ 0, else 0 if
+    """`ground_truth_kernel`: camera rays against the micro-mesh; uv interpolated; the
+    normal map at uv through the low mesh's frame at the base point with that uv in the micro
+    face's base face (`o_base_frame`), or without a map normalize(smooth normals) interpolated;
+    geometric normal flipped towards the ray; per light: 0 if geo·l ≤ 0, else 0 if
     an any-hit ray from p + geo·offset towards the light (up to the point light) meets the mesh;
     Blinn-Phong with the smooth normal. Depth = the ray's t."""
     d, cfg, mm = data(case.scene), case.config, micro(case.scene)
@@ -867,8 +887,14 @@ def o_ground_truth_kernel(case: Case):
     w = np.stack([hits.b0, hits.b1, 1.0 - hits.b0 - hits.b1], axis=-1)[..., None]
     p = origin + direction * hits.t[:, None]
     uv = (mm["tri_uv"][hits.face] * w).sum(axis=1)
-    normal = (mm["tri_n"][hits.face] * w).sum(axis=1)
-    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    if d.normal_map is None:
+        normal = (mm["tri_n"][hits.face] * w).sum(axis=1)
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    else:
+        normal = np.zeros_like(p)
+        for r in np.flatnonzero(hits.hit):
+            frame = o_base_frame(d, mm["base_face"][hits.face[r]], uv[r])
+            normal[r] = o_tangent_to_world(frame, o_texture(d.normal_map, uv[r], bool(d.field.wrap)))
     geo = np.where((hits.geo * direction).sum(axis=1, keepdims=True) > 0.0, -hits.geo, hits.geo)
     rays = np.flatnonzero(hits.hit)
     per_light = []
@@ -1049,6 +1075,7 @@ def test_oracle_inputs_match_renderer_inputs(scene_name):
     m = renderer(scene_name, "cpu").micro_mesh()
     np.testing.assert_allclose(micro(scene_name)["tri_p"], m["mesh"].corner_positions(), atol=1e-6)
     np.testing.assert_allclose(micro(scene_name)["tri_n"], m["mesh"].corner_normals, atol=1e-6)
+    np.testing.assert_array_equal(micro(scene_name)["base_face"], m["mesh"].face_polygons)
     assert micro(scene_name)["offset"] == pytest.approx(m["offset"], rel=1e-6)
 
 

@@ -64,12 +64,12 @@ def test_kernel_ids_translate_only_members_with_an_id():
 
 def test_an_unknown_mode_is_an_error_before_any_launch():
     from warpbump.config import ShadeConfig
-    from warpbump.shading.renderer import _mode, _params
+    from warpbump.shading.renderer import _mode, shade_params
 
     with pytest.raises(InputError, match="unknown shading mode 'cone_stepping'; modes: flat, smooth"):
         _mode("cone_stepping")
     for mode in ShadingMode:  # every member has its id, or (the ground truth) needs none
-        params = _params(ShadeConfig(mode=mode), 1, mode, False)
+        params = shade_params(ShadeConfig(mode=mode), 1, mode, False)
         if mode != ShadingMode.GROUND_TRUTH:
             assert params.mode == ShadingModeId[mode.name]
 

@@ -30,6 +30,7 @@ from .types import (
     InputError,
     Interpolation,
     MapName,
+    SearchBase,
     ShadingMode,
     Shadows,
     TangentBasis,
@@ -294,6 +295,9 @@ class ShadeConfig:
     )
     shadows: str = setting(
         "auto", "self-shadows; auto = hard for displacement_raycast only", closed_set=Shadows
+    )
+    base: str = setting(
+        "mesh", "what searches and shadows march over: the low mesh or a tangent plane", closed_set=SearchBase
     )
     shadow_steps: int = setting(32, "steps of a height-field shadow ray", lo=1, hi=4096, flag=None)
     softness: float = setting(4.0, "penumbra of soft shadows", lo=0, flag=None)

@@ -83,6 +83,13 @@ def decode_normals(rgb: np.ndarray, green: GreenConvention | str = GreenConventi
     n = values * 2.0 - 1.0
     if convention is GreenConvention.DX:
         n[..., 1] = -n[..., 1]
+    return unit_or_flat(n)
+
+
+def unit_or_flat(n: np.ndarray) -> np.ndarray:
+    """(..., 3) vectors normalised to float32 unit normals; a zero vector (an unbaked texel of a
+    normal map) becomes the flat normal (0, 0, 1), as the peers' bakers fill them."""
+    n = np.asarray(n, dtype=np.float64)
     length = np.linalg.norm(n, axis=-1, keepdims=True)
     zero = length[..., 0] < 1e-12
     n = np.divide(n, length, out=np.zeros_like(n), where=length >= 1e-12)

@@ -274,3 +274,17 @@ class Shadows(str, enum.Enum):
 ShadowKind = _kernel_twin(
     "ShadowKind", Shadows, "`Shadows` ids of `kernels.shade` (auto is resolved before).", skip=(Shadows.AUTO,)
 )
+
+
+class SearchBase(str, enum.Enum):
+    """What the height-field searches and their shadows march over."""
+
+    MESH = "mesh"
+    """World-space rays sampled through the low mesh (`kernels.onmesh`): the base's curvature,
+    frames and charts are exact, a search crosses UV seams, and a shadow ray may clear bumps
+    beyond the base's terminator."""
+    PLANE = "plane"
+    """The textbook methods: a flat height field in the tangent plane of the face hit."""
+
+
+SearchBaseId = _kernel_twin("SearchBaseId", SearchBase, "`SearchBase` ids of `kernels.shade`.")

@@ -192,6 +192,35 @@ direction (going into the surface, z < 0).
     Bump-Mapped Surfaces" (The Visual Computer 4); Sloan & Cohen 2000, "Interactive Horizon
     Mapping" (EGWR 2000). The map comes from `warpbump.baking.horizon.horizon_map`.
 
+On the low mesh — `warpbump.kernels.onmesh` (the ``mesh`` base: world-space rays whose every
+sample is taken back to surface coordinates through the low mesh's BVH; shell maps, Porumbescu
+et al. 2005, "Shell Maps" (SIGGRAPH 2005), with the low mesh as the inner shell).
+
+``shell_point(surf: Surface, x: vec3, max_dist: float) -> ShellPoint``
+    Surface coordinates of world point x: face, barycentrics, uv, height d and normal n̂ with
+    x = P(b) + d·n̂(b) (the bake's height convention), from the closest point within max_dist
+    refined by projections along n̂; found = 0 (and d = max_dist) when no face is that close.
+``mesh_search(surf: Surface, hf: HeightField, p: vec3, dir: vec3, ray_uvz: vec3, uv0: vec2,
+  n: int, refine: int, n_binary: int) -> MeshHit``
+    First crossing of p + t·dir with the displaced surface, sampled at the tangent-plane
+    march's ray parameters (refine 0 steep, 1 secant, 2 bisections).
+``mesh_steep_parallax(surf: Surface, hf: HeightField, p: vec3, dir: vec3, ray_uvz: vec3, uv0: vec2,
+  n_min: int, n_max: int) -> MeshHit``
+``mesh_pom(surf: Surface, hf: HeightField, p: vec3, dir: vec3, ray_uvz: vec3, uv0: vec2,
+  n_min: int, n_max: int) -> MeshHit``
+``mesh_relief(surf: Surface, hf: HeightField, p: vec3, dir: vec3, ray_uvz: vec3, uv0: vec2,
+  n_linear: int, n_binary: int) -> MeshHit``
+    The searches of the same names on the mesh (`mesh_search` with their step counts).
+``ShellPoint`` (struct)
+    ``found``, ``face``, ``bary`` (b0, b1, b2), ``uv``, ``d`` (height, world units), ``normal``.
+``MeshHit`` (struct)
+    Like ``HeightHit`` (``found``, ``uv``, ``z``, ``t``, ``steps``) plus the world ``point``
+    and the low ``face``, ``bary`` and ``normal`` under it.
+``mesh_shadow(surf: Surface, hf: HeightField, start: vec3, to_light: vec3, light_uvz_z: float,
+  hit_z: float, steps: int, softness: float, soft: int) -> float``
+    Hard (soft = 0) or soft self-shadow along a world light ray, marched even where the light
+    lies below the tangent plane.
+
 Height → normal — `warpbump.kernels.heightfield` and `warpbump.kernels.horizon`.
 
 ``height_slope(height: array2d(float), col: int, row: int, dx: float, dy: float, wrap: int) -> vec2``
@@ -274,6 +303,17 @@ from .heightmodes import (
     steep_parallax_search,
 )
 from .horizon import height_at
+from .onmesh import (
+    MeshHit,
+    ShellPoint,
+    Surface,
+    mesh_pom,
+    mesh_relief,
+    mesh_search,
+    mesh_shadow,
+    mesh_steep_parallax,
+    shell_point,
+)
 from .sampling import (
     MipTexture,
     lod_from_footprint,
@@ -289,7 +329,7 @@ from .sampling import (
     vmf_roughness,
     wrap_or_clamp,
 )
-from .shade import Light, Surface, blinn_phong
+from .shade import Light, blinn_phong
 from .shadows import horizon_angle, horizon_visibility, shadow_hard, shadow_soft
 from .uvz import HeightField, HeightHit, layer_count, shell_bounds, surface_z, world_to_uvz
 
@@ -298,8 +338,10 @@ __all__ = [
     "HeightField",
     "HeightHit",
     "Light",
+    "MeshHit",
     "MipTexture",
     "RayHit",
+    "ShellPoint",
     "Surface",
     "blinn_phong",
     "camera_ray",
@@ -315,6 +357,11 @@ __all__ = [
     "interpolate_frame",
     "layer_count",
     "lod_from_footprint",
+    "mesh_pom",
+    "mesh_relief",
+    "mesh_search",
+    "mesh_shadow",
+    "mesh_steep_parallax",
     "parallax_limited_uv",
     "parallax_uv",
     "perpendicular",
@@ -333,6 +380,7 @@ __all__ = [
     "shadow_hard",
     "shadow_soft",
     "shell_bounds",
+    "shell_point",
     "steep_parallax_search",
     "surface_z",
     "tangent_to_world",

@@ -4,13 +4,15 @@ A camera ray hits the low mesh (`wp.mesh_query_ray`); the hit gives the position
 MikkTSpace frame and the surface derivatives ∂P/∂u, ∂P/∂v. The mode turns these into a shading
 normal, a (possibly offset) UV and a light visibility; Blinn-Phong with an albedo texture does
 the rest. `ground_truth_kernel` instead traces the truly displaced micro-mesh with real shadow
-rays. Spaces: world = the mesh's object space; tangent-space normals are MikkTSpace; height-field
-modes work in the (u, v, z) space of `kernels.heightmodes`.
+rays, shading it with the tangent-space normal map decoded as the `normal` mode decodes it (or,
+without a map, with the mesh's own normals: so it also renders any mesh as it is).
+Spaces: world = the mesh's object space; tangent-space normals are MikkTSpace;
+height-field modes work in the (u, v, z) space of `kernels.heightmodes`.
 """
 
 import warp as wp
 
-from ..types import ShadingModeId, ShadowKind
+from ..types import SearchBaseId, ShadingModeId, ShadowKind
 from .camera import CameraParams, Ray, camera_ray, plane_hit
 from .frames import interpolate_frame, tangent_to_world
 from .heightmodes import (
@@ -18,9 +20,11 @@ from .heightmodes import (
     parallax_uv,
     pom_search,
     raycast_search,
+    raycast_step_count,
     relief_search,
     steep_parallax_search,
 )
+from .onmesh import MeshHit, Surface, mesh_pom, mesh_relief, mesh_search, mesh_shadow, mesh_steep_parallax
 from .sampling import MipTexture, lod_from_footprint, sample_trilinear, toksvig_exponent
 from .shadows import horizon_visibility, shadow_hard, shadow_soft
 from .uvz import HeightField, HeightHit, surface_z, world_to_uvz
@@ -50,6 +54,7 @@ class ShadeParams:
     raycast_max_steps: int
     linear_heights: int  # displacement_raycast: 1 piecewise-linear, 0 piecewise-constant
     shadows: int  # a ShadowKind, for the height-field modes
+    base: int  # a SearchBaseId: what the searches and their shadows march over
     shadow_steps: int
     softness: float
     horizon_soft: float  # radians; 0 = hard horizon shadows
@@ -61,18 +66,6 @@ class ShadeParams:
     background: wp.vec3
     use_albedo_map: int
     albedo: wp.vec3
-
-
-@wp.struct
-class Surface:
-    """Low mesh data, per corner (3·face + k) or per face."""
-
-    mesh: wp.uint64
-    uvs: wp.array(dtype=wp.vec2)
-    normals: wp.array(dtype=wp.vec3)
-    tangents: wp.array(dtype=wp.vec4)
-    face_pu: wp.array(dtype=wp.vec3)  # ∂P/∂u per face, world units per UV unit
-    face_pv: wp.array(dtype=wp.vec3)
 
 
 @wp.func
@@ -242,9 +235,10 @@ def shade_kernel(
         point = p
         normal = n_smooth
         use_normal_map = int(1)
-        shadow_kind = int(0)  # 0 none, 1 horizon map, 2 height-field march
+        shadow_kind = int(0)  # 0 none, 1 horizon map, 2 height-field march, 3 … on the mesh
         linear = int(1)  # height reconstruction of the search and its shadows: bilinear …
         hit_z = float(0.0)
+        hit_normal = n_smooth  # the base normal under the shaded point (the mesh base moves it)
         mode = params.mode
         if mode == ShadingModeId.FLAT:
             normal = q.normal
@@ -293,28 +287,66 @@ def shade_kernel(
             or mode == ShadingModeId.DISPLACEMENT_RAYCAST
         ):
             dir_uvz = world_to_uvz(pu, pv, n_smooth, ray.direction)
-            hit = HeightHit()
-            if mode == ShadingModeId.STEEP_PARALLAX:
-                hit = steep_parallax_search(hf, uv0, dir_uvz, params.steps_min, params.steps_max)
-            elif mode == ShadingModeId.POM:
-                hit = pom_search(hf, uv0, dir_uvz, params.steps_min, params.steps_max)
-            elif mode == ShadingModeId.RELIEF:
-                hit = relief_search(hf, uv0, dir_uvz, params.relief_linear, params.relief_binary)
-            else:  # DISPLACEMENT_RAYCAST, the last of the four this branch admits
-                hit = raycast_search(hf, uv0, dir_uvz, params.linear_heights, params.raycast_max_steps)
-            uv = hit.uv
-            # Shadow rays start on the height field itself: a search's hit lies on a chord of the
-            # sampled profile, which can sit just under a convex bilinear surface and would shadow
-            # itself.
-            if mode == ShadingModeId.DISPLACEMENT_RAYCAST:
-                linear = params.linear_heights
-            if linear != 0:
-                hit_z = wp.max(hit.z, surface_z(hf, uv, linear))
+            if params.base == SearchBaseId.MESH:
+                mh = MeshHit()
+                if mode == ShadingModeId.STEEP_PARALLAX:
+                    mh = mesh_steep_parallax(
+                        surf, hf, p, ray.direction, dir_uvz, uv0, params.steps_min, params.steps_max
+                    )
+                elif mode == ShadingModeId.POM:
+                    mh = mesh_pom(
+                        surf, hf, p, ray.direction, dir_uvz, uv0, params.steps_min, params.steps_max
+                    )
+                elif mode == ShadingModeId.RELIEF:
+                    mh = mesh_relief(
+                        surf, hf, p, ray.direction, dir_uvz, uv0, params.relief_linear, params.relief_binary
+                    )
+                else:  # DISPLACEMENT_RAYCAST: bilinear heights, its step matched to the texels
+                    n_cast = raycast_step_count(hf, dir_uvz, params.raycast_max_steps)
+                    mh = mesh_search(surf, hf, p, ray.direction, dir_uvz, uv0, n_cast, 1, 0)
+                if mh.found != 0 and mh.face >= 0:
+                    uv = mh.uv
+                    # the shadow ray starts on the height field (see the plane branch below)
+                    hit_z = wp.max(mh.z, surface_z(hf, uv, 1))
+                    hit_normal = mh.normal
+                    point = mh.point + mh.normal * (hit_z - mh.z)
+                    # the hit may lie in another face or chart: decode its normals in its frame
+                    hc = 3 * mh.face
+                    frame = interpolate_frame(
+                        surf.normals[hc],
+                        surf.normals[hc + 1],
+                        surf.normals[hc + 2],
+                        surf.tangents[hc],
+                        surf.tangents[hc + 1],
+                        surf.tangents[hc + 2],
+                        mh.bary[0],
+                        mh.bary[1],
+                    )
+                if params.shadows != ShadowKind.NONE:
+                    shadow_kind = 3
             else:
-                hit_z = hit.z  # exact on a column top or wall; the wall's uv sits on a texel edge
-            point = p + uvz_to_world(pu, pv, n_smooth, dir_uvz * hit.t)
-            if params.shadows != ShadowKind.NONE:
-                shadow_kind = 2
+                hit = HeightHit()
+                if mode == ShadingModeId.STEEP_PARALLAX:
+                    hit = steep_parallax_search(hf, uv0, dir_uvz, params.steps_min, params.steps_max)
+                elif mode == ShadingModeId.POM:
+                    hit = pom_search(hf, uv0, dir_uvz, params.steps_min, params.steps_max)
+                elif mode == ShadingModeId.RELIEF:
+                    hit = relief_search(hf, uv0, dir_uvz, params.relief_linear, params.relief_binary)
+                else:  # DISPLACEMENT_RAYCAST, the last of the four this branch admits
+                    hit = raycast_search(hf, uv0, dir_uvz, params.linear_heights, params.raycast_max_steps)
+                uv = hit.uv
+                # Shadow rays start on the height field itself: a search's hit lies on a chord of the
+                # sampled profile, which can sit just under a convex bilinear surface and would shadow
+                # itself.
+                if mode == ShadingModeId.DISPLACEMENT_RAYCAST:
+                    linear = params.linear_heights
+                if linear != 0:
+                    hit_z = wp.max(hit.z, surface_z(hf, uv, linear))
+                else:
+                    hit_z = hit.z  # exact on a column top or wall; the wall's uv sits on a texel edge
+                point = p + uvz_to_world(pu, pv, n_smooth, dir_uvz * hit.t)
+                if params.shadows != ShadowKind.NONE:
+                    shadow_kind = 2
         nt = wp.vec4(0.0, 0.0, 1.0, 0.0)
         if use_normal_map != 0:
             nt = sample_trilinear(normal_map, uv, lod)
@@ -337,7 +369,19 @@ def shade_kernel(
             light = lights[k]
             to_light = light_direction(light, point)
             vis = float(1.0)
-            if wp.dot(n_smooth, to_light) <= 0.0:
+            if shadow_kind == 3:  # on the mesh: marched even past the base's terminator
+                vis = mesh_shadow(
+                    surf,
+                    hf,
+                    point,
+                    to_light,
+                    wp.dot(hit_normal, to_light),
+                    hit_z,
+                    params.shadow_steps,
+                    params.softness,
+                    int(params.shadows == ShadowKind.SOFT),
+                )
+            elif wp.dot(n_smooth, to_light) <= 0.0:
                 vis = 0.0  # the light is below the base surface
             elif shadow_kind == 1:
                 lv = world_to_uvz(pu, pv, n_smooth, to_light)
@@ -355,27 +399,46 @@ def shade_kernel(
     store_pixel(acc, n, y, x, color_out, depth_out, normal_out, uv_out, shadow_out)
 
 
-@wp.kernel
-def ground_truth_kernel(
+@wp.struct
+class MicroFrames:
+    """Where the ground truth's micro-mesh lies on the low mesh, so that it can decode the
+    tangent-space normal map in the low mesh's MikkTSpace frame (`ground_truth_pixel`). The
+    default struct (use_normal_map 0) shades with the mesh's own normals instead."""
+
+    use_normal_map: int
+    base_faces: wp.array(dtype=wp.int32)  # per micro face: the low face it was tessellated from
+    base_barycentrics: wp.array(dtype=wp.vec2)  # per micro corner (3·face + k): (b0, b1) in that low face
+    normals: wp.array(dtype=wp.vec3)  # per low corner: the low mesh's shading normals (`Surface.normals`)
+    tangents: wp.array(dtype=wp.vec4)  # … and its MikkTSpace tangents (`Surface.tangents`)
+    normal_map: MipTexture  # tangent-space, read at level 0
+
+
+@wp.func
+def ground_truth_pixel(
     cam: CameraParams,
     micro: wp.uint64,
     uvs: wp.array(dtype=wp.vec2),
     normals: wp.array(dtype=wp.vec3),
+    frames: MicroFrames,
     params: ShadeParams,
     albedo_map: MipTexture,
     lights: wp.array(dtype=Light),
     shadow_offset: float,
-    row0: int,
+    x: int,
+    y: int,
     color_out: wp.array2d(dtype=wp.vec3),
     depth_out: wp.array2d(dtype=float),
     normal_out: wp.array2d(dtype=wp.vec3),
     uv_out: wp.array2d(dtype=wp.vec2),
     shadow_out: wp.array2d(dtype=float),
 ):
-    """The reference: camera rays against the displaced micro-mesh, its smooth normals, and real
-    shadow rays (`mesh_query_ray_anyhit`) towards every light. Same outputs as `shade_kernel`."""
-    local_y, x = wp.tid()
-    y = local_y + row0  # rows [row0, row0 + launch rows): the CPU renders row chunks in parallel
+    """Pixel (x, y) of the reference: camera rays against the mesh `micro` (per corner `uvs`),
+    real shadow rays (`mesh_query_ray_anyhit`) towards every light. The shading normal is the
+    interpolated `normals` of the mesh or, with `frames.use_normal_map`, the tangent-space normal
+    map read at level 0 at the hit's uv and decoded in the low mesh's frame at the hit's base
+    point — the frame `shade_kernel` builds there: `interpolate_frame` of the low face's corners
+    at the base point's barycentrics, which are linear over the micro face. Same outputs as
+    `shade_kernel`."""
     n = params.samples
     acc = PixelSum()
     for s in range(n * n):
@@ -390,7 +453,25 @@ def ground_truth_kernel(
         b2 = 1.0 - b0 - b1
         p = ray.origin + ray.direction * q.t
         uv = uvs[c] * b0 + uvs[c + 1] * b1 + uvs[c + 2] * b2
-        normal = wp.normalize(normals[c] * b0 + normals[c + 1] * b1 + normals[c + 2] * b2)
+        normal = wp.vec3(0.0, 0.0, 0.0)
+        if frames.use_normal_map != 0:
+            bb = frames.base_barycentrics
+            base = bb[c] * b0 + bb[c + 1] * b1 + bb[c + 2] * b2
+            lc = 3 * frames.base_faces[q.face]
+            frame = interpolate_frame(
+                frames.normals[lc],
+                frames.normals[lc + 1],
+                frames.normals[lc + 2],
+                frames.tangents[lc],
+                frames.tangents[lc + 1],
+                frames.tangents[lc + 2],
+                base[0],
+                base[1],
+            )
+            n_ts = sample_trilinear(frames.normal_map, uv, 0.0)
+            normal = tangent_to_world(frame, wp.vec3(n_ts[0], n_ts[1], n_ts[2]))
+        else:
+            normal = wp.normalize(normals[c] * b0 + normals[c + 1] * b1 + normals[c + 2] * b2)
         geo = q.normal
         if wp.dot(geo, ray.direction) > 0.0:
             geo = -geo
@@ -418,3 +499,47 @@ def ground_truth_kernel(
             )
         acc = add_sample(acc, color, normal, uv, q.t, first_vis)
     store_pixel(acc, n, y, x, color_out, depth_out, normal_out, uv_out, shadow_out)
+
+
+@wp.kernel
+def ground_truth_kernel(
+    cam: CameraParams,
+    micro: wp.uint64,
+    uvs: wp.array(dtype=wp.vec2),
+    normals: wp.array(dtype=wp.vec3),
+    frames: MicroFrames,
+    params: ShadeParams,
+    albedo_map: MipTexture,
+    lights: wp.array(dtype=Light),
+    shadow_offset: float,
+    row0: int,
+    color_out: wp.array2d(dtype=wp.vec3),
+    depth_out: wp.array2d(dtype=float),
+    normal_out: wp.array2d(dtype=wp.vec3),
+    uv_out: wp.array2d(dtype=wp.vec2),
+    shadow_out: wp.array2d(dtype=float),
+):
+    """`ShadingMode.GROUND_TRUTH`: the displaced micro-mesh, shaded with the tangent-space normal
+    map in the low mesh's frames where `frames.use_normal_map` (else with `normals`, the
+    micro-mesh's own — or any mesh's: `shading.reference`), real shadow rays
+    (`ground_truth_pixel`). One thread per pixel, dim = (H, W), rows from `row0`."""
+    local_y, x = wp.tid()
+    y = local_y + row0  # rows [row0, row0 + launch rows): the CPU renders row chunks in parallel
+    ground_truth_pixel(
+        cam,
+        micro,
+        uvs,
+        normals,
+        frames,
+        params,
+        albedo_map,
+        lights,
+        shadow_offset,
+        x,
+        y,
+        color_out,
+        depth_out,
+        normal_out,
+        uv_out,
+        shadow_out,
+    )

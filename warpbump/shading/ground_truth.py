@@ -6,6 +6,11 @@ traces it with Warp's BVH. The base mesh is tessellated until every edge spans a
 smoothed normal (interpolated over each base face, as the bake measures heights) by
 ``scale · (h(uv) − mid_level)`` (h bilinear, the shader's own reconstruction, through
 `warpbump.displacement.displace.displace`) — crack-free across UV seams and chart borders.
+
+`displaced_micro_mesh_on_base` also says where every micro-mesh corner lies on the base mesh (its
+base face and barycentrics there, `base_barycentrics`): with a tangent-space normal map the ground
+truth decodes the map at each hit in the base mesh's MikkTSpace frame at that point, exactly as
+the `normal` mode does, instead of shading with the micro-mesh's own vertex normals.
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ import numpy as np
 from ..displacement.displace import displace
 from ..geometry.mesh import Mesh
 from ..geometry.tessellate import DEFAULT_MAX_FACES, tessellate
-from ..types import InputError
+from ..types import MIN_UV_AREA, InputError
 
 # `fitting_subdivision` estimates the micro-mesh from a tessellation this many times coarser
 # along u and v (so with about 1/16 of the triangles), where the map is large enough for it
@@ -26,6 +31,9 @@ _TRIAL_COARSENING = 4
 # fitted subdivisions by (base mesh digest, shape, subdivision, max_faces): a scene checks the fit
 # before baking and the renderer again before building, each estimate 0.05–2.5 s
 _FITTED: dict[tuple, int] = {}
+
+# `base_barycentrics` works through this many faces at a time
+_CHUNK_FACES = 1 << 20
 
 
 def estimated_micro_faces(
@@ -124,10 +132,99 @@ def displaced_micro_mesh(
         subdivision: micro-mesh vertices per texel along an edge (≥ 1).
 
     Returns:
-        A `Mesh` with the tessellation's corner UVs and its own smooth corner normals.
+        A `Mesh` with the tessellation's corner UVs and its own smooth corner normals; its
+        ``face_polygons`` is the base face each micro face was tessellated from.
     """
+    dense = _tessellation(base, height, subdivision)
+    return _displaced(dense, height, scale, mid_level, wrap, device, base.name)
 
-    h = np.asarray(height, dtype=np.float64)
+
+def displaced_micro_mesh_on_base(
+    base: Mesh,
+    height: np.ndarray,
+    scale: float,
+    mid_level: float = 0.0,
+    *,
+    subdivision: int = 1,
+    wrap: bool = True,
+    device: str | None = None,
+) -> tuple[Mesh, np.ndarray]:
+    """`displaced_micro_mesh`, and where each of its corners lies on `base` before displacement.
+
+    Returns:
+        (micro-mesh, barycentrics): the micro-mesh as `displaced_micro_mesh` makes it, and
+        (F, 3, 2) float64 (b0, b1) of each micro corner in the base face it came from (its
+        ``face_polygons``), Warp's convention (`base_barycentrics`). Anything the base
+        interpolates per corner (its normals and MikkTSpace tangents, say) interpolated with them
+        is that attribute at the corner's base point; and since interpolation is linear, the
+        micro-mesh's barycentrics of a hit applied to them give the hit's base point.
+    """
+    dense = _tessellation(base, height, subdivision)
+    micro = _displaced(dense, height, scale, mid_level, wrap, device, base.name)
+    return micro, base_barycentrics(base, dense)
+
+
+def base_barycentrics(base: Mesh, tessellation: Mesh) -> np.ndarray:
+    """(F, 3, 2) float64 barycentrics (b0, b1; corner 2 gets 1 − b0 − b1) of every corner of
+    `tessellation` (a `warpbump.geometry.tessellate.tessellate` of `base`, not displaced) in its
+    source face of `base` (``tessellation.face_polygons``).
+
+    The tessellation is affine in each source face, in UV and in space alike, so the corner's UV
+    in the source face's UV triangle gives them — the base point whose UV the corner has, as the
+    shader pairs them. Where the source face's UV triangle is degenerate (area ≤ `MIN_UV_AREA`)
+    the corner's position in the source triangle gives them instead, and where that is degenerate
+    too, the centroid. Clipped to the triangle (rounding) and summing to 1."""
+    parent = tessellation.face_polygons
+    if len(parent) and (parent.min() < 0 or parent.max() >= base.n_faces):
+        raise InputError("base_barycentrics: the tessellation's face_polygons are not faces of base")
+    base_uv, uv = base.require_uvs(), tessellation.require_uvs()
+    out = np.empty((len(parent), 3, 2))
+    for lo in range(0, len(parent), _CHUNK_FACES):  # bounded temporaries for 20 M faces
+        f = slice(lo, lo + _CHUNK_FACES)
+        tri_uv = np.asarray(base_uv[parent[f]], dtype=np.float64)  # (n, 3, 2) source UV triangles
+        b0, b1 = _solve_2d(tri_uv, np.asarray(uv[f], dtype=np.float64))
+        e0, e1 = tri_uv[:, 0] - tri_uv[:, 2], tri_uv[:, 1] - tri_uv[:, 2]
+        flat_uv = np.abs(e0[:, 0] * e1[:, 1] - e0[:, 1] * e1[:, 0]) / 2 <= MIN_UV_AREA
+        if flat_uv.any():
+            faces = base.faces[parent[f][flat_uv]]
+            b0[flat_uv], b1[flat_uv] = _solve_3d(
+                base.positions[faces], tessellation.positions[tessellation.faces[f][flat_uv]]
+            )
+        b = np.stack([b0, b1, 1.0 - b0 - b1], axis=-1)
+        b = np.clip(np.nan_to_num(b, nan=1.0 / 3.0), 0.0, 1.0)
+        out[f] = (b / b.sum(axis=-1, keepdims=True))[..., :2]
+    return out
+
+
+def _solve_2d(tri: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(b0, b1) (F, 3) of the points q (F, 3, 2) in the triangles tri (F, 3, 2): q − t2 =
+    b0·(t0 − t2) + b1·(t1 − t2); NaN for a degenerate triangle."""
+    e0, e1 = (tri[:, 0] - tri[:, 2])[:, None], (tri[:, 1] - tri[:, 2])[:, None]
+    d = q - tri[:, 2][:, None]
+    det = e0[..., 0] * e1[..., 1] - e0[..., 1] * e1[..., 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        b0 = (d[..., 0] * e1[..., 1] - d[..., 1] * e1[..., 0]) / det
+        b1 = (e0[..., 0] * d[..., 1] - e0[..., 1] * d[..., 0]) / det
+    return b0, b1
+
+
+def _solve_3d(tri: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`_solve_2d` for points q (F, 3, 3) in space: least squares in the triangle's plane; NaN
+    where the triangle has no area."""
+    e0, e1 = (tri[:, 0] - tri[:, 2])[:, None], (tri[:, 1] - tri[:, 2])[:, None]
+    d = q - tri[:, 2][:, None]
+    g00, g01, g11 = (e0 * e0).sum(-1), (e0 * e1).sum(-1), (e1 * e1).sum(-1)
+    r0, r1 = (e0 * d).sum(-1), (e1 * d).sum(-1)
+    det = g00 * g11 - g01 * g01
+    det = np.where(det > 1e-24 * np.maximum(g00 * g11, np.finfo(float).tiny), det, np.nan)
+    return (r0 * g11 - r1 * g01) / det, (g00 * r1 - g01 * r0) / det
+
+
+def _tessellation(base: Mesh, height: np.ndarray, subdivision: int) -> Mesh:
+    """`base` tessellated for the micro-mesh of an (H, W) `height` map, not yet displaced, with
+    the base's smooth corner normals interpolated over each base face (the displacement
+    directions)."""
+    h = np.asarray(height)
     if h.ndim != 2:
         raise InputError(f"height map must be 2-D, got shape {h.shape}")
     if subdivision < 1:
@@ -141,10 +238,13 @@ def displaced_micro_mesh(
     # along directions a crease angle apart, squashing or folding the micro-triangles there (bright
     # and dark pixels along the base's edges in the ground truth).
     smooth = base.replace(corner_normals=base.smooth_corner_normals())
-    dense = tessellate(smooth, texel_density=(cols * subdivision, rows * subdivision), max_levels=24)
+    return tessellate(smooth, texel_density=(cols * subdivision, rows * subdivision), max_levels=24)
+
+
+def _displaced(dense: Mesh, height, scale, mid_level, wrap, device, name) -> Mesh:
     result = displace(
         dense,
-        h.astype(np.float32),
+        np.asarray(height, dtype=np.float64).astype(np.float32),
         scale=scale,
         mid_level=mid_level,
         wrap=wrap,
@@ -153,5 +253,5 @@ def displaced_micro_mesh(
         device=device,
     )
     micro = result.mesh
-    micro.name = f"{base.name}_displaced"
+    micro.name = f"{name}_displaced"
     return micro

@@ -2,7 +2,10 @@
 
 One Warp thread per pixel traces the camera ray to the low mesh and applies the chosen mapping
 mode (`ShadingMode`); `ShadingMode.GROUND_TRUTH` traces the truly displaced micro-mesh instead,
-with real shadow rays, so every mode's error can be measured (`warpbump.shading.compare`).
+with real shadow rays, so every mode's error can be measured (`warpbump.shading.compare`). It
+shades with the tangent-space normal map where the maps have one, decoded as the `normal` mode
+decodes it, in the low mesh's frame at each hit's base point (`Renderer.micro_mesh`); else with the
+micro-mesh's own normals (`Image.info["ground_truth_normals"]` says which).
 
 Conventions: world space = the mesh's object space; the camera is a look-at camera with Z up by
 default; image row 0 is the top; colours are linear. Heights follow CONVENTIONS.md:
@@ -19,10 +22,12 @@ import numpy as np
 import warp as wp
 
 from ..config import Camera, Light, ShadeConfig
+from ..encoding import unit_or_flat
 from ..geometry.mesh import Mesh
 from ..geometry.tangents import compute_tangents
 from ..geometry.tessellate import DEFAULT_MAX_FACES
 from ..kernels import camera as camera_kernels
+from ..kernels import onmesh
 from ..kernels import shade as shade_kernels
 from ..kernels.uvz import HeightField
 from ..runtime.device import resolve_device
@@ -32,6 +37,8 @@ from ..types import (
     InputError,
     Interpolation,
     MapName,
+    SearchBase,
+    SearchBaseId,
     ShadingMode,
     ShadingModeId,
     ShadowKind,
@@ -165,10 +172,16 @@ class SurfaceMaps:
         quantisation. `albedo`: (H, W, 3) linear colours or None."""
         if maps.height is None:
             raise InputError("shading needs the bake's height map: bake with maps including 'height'")
+
+        # texels no face covers and dilation did not reach hold zero vectors in memory; their
+        # files decode to the flat normal (`decode_normals`), and so do they here
+        def unit(n):
+            return None if n is None else unit_or_flat(n)
+
         return SurfaceMaps.from_signed_height(
             maps.height,
-            normal_tangent=maps.normal_tangent,
-            normal_object=maps.normal_object,
+            normal_tangent=unit(maps.normal_tangent),
+            normal_object=unit(maps.normal_object),
             horizon=maps.horizon,
             albedo=albedo,
         )
@@ -218,7 +231,7 @@ class Renderer:
         self._indices = wp.array(mesh.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev)
         self._bvh = wp.Mesh(points=self._points, indices=self._indices)
         pu, pv = surface_derivatives(mesh)
-        s = shade_kernels.Surface()
+        s = onmesh.Surface()
         s.mesh = self._bvh.id
         s.uvs = wp.array(uv.reshape(-1, 2).astype(np.float32), dtype=wp.vec2, device=dev)
         s.normals = wp.array(
@@ -268,7 +281,7 @@ class Renderer:
             raise InputError("at least one light is needed")
         dev = self.device
         cam = camera_params(camera)
-        params = _params(config, camera.samples, mode, self.maps.albedo is not None)
+        params = shade_params(config, camera.samples, mode, self.maps.albedo is not None)
         light_arr = wp.array([light_struct(light) for light in lights], dtype=shade_kernels.Light, device=dev)
         shape = (camera.height, camera.width)
         out = [wp.empty(shape, dtype=t, device=dev) for t in (wp.vec3, float, wp.vec3, wp.vec2, float)]
@@ -281,6 +294,7 @@ class Renderer:
                     micro["bvh"].id,
                     micro["uvs"],
                     micro["normals"],
+                    micro["frames"],
                     params,
                     self._albedo_tex.struct,
                     light_arr,
@@ -324,6 +338,7 @@ class Renderer:
         if mode == ShadingMode.GROUND_TRUTH:
             info["micro_subdivision"] = micro["subdivision"]
             info["micro_faces"] = micro["mesh"].n_faces
+            info["ground_truth_normals"] = micro["shading_normals"]
             if micro["subdivision"] < self.micro_subdivision:
                 rows, cols = self.maps.height.shape
                 info["notes"] = [
@@ -334,23 +349,43 @@ class Renderer:
         return Image(color, depth, normal, uv, shadow, info=info)
 
     def micro_mesh(self) -> dict:
-        """The ground truth's displaced micro-mesh on the device (built once)."""
-        if self._micro is None:
-            from .ground_truth import displaced_micro_mesh, fitting_subdivision
+        """The ground truth's displaced micro-mesh on the device (built once).
 
+        Keys: ``mesh`` (the `Mesh`), ``bvh``, ``uvs``, ``offset`` (of the shadow rays),
+        ``subdivision``; ``shading_normals``: ``"normal_map"`` where the maps have a tangent-space
+        normal map — ``frames`` (`kernels.shade.MicroFrames`) then holds each micro corner's base
+        face and barycentrics on the low mesh, and ``normals`` is empty — else ``"micro_mesh"``,
+        ``normals`` the micro-mesh's corner normals and ``frames`` the default struct."""
+        if self._micro is None:
+            from .ground_truth import displaced_micro_mesh, displaced_micro_mesh_on_base, fitting_subdivision
+
+            dev = self.device
             subdivision = fitting_subdivision(
                 self.mesh, self.maps.height.shape, self.micro_subdivision, MAX_MICRO_FACES
             )
-            m = displaced_micro_mesh(
-                self.mesh,
-                self.maps.height,
-                self.maps.scale,
-                self.maps.mid_level,
-                subdivision=subdivision,
-                wrap=self.maps.wrap,
-                device=self.device,
-            )
-            dev = self.device
+            args = (self.mesh, self.maps.height, self.maps.scale, self.maps.mid_level)
+            kwargs = {"subdivision": subdivision, "wrap": self.maps.wrap, "device": dev}
+            # With a normal map the ground truth decodes it in the low mesh's frames, as the
+            # `normal` mode does: each micro corner's base point (low face, barycentrics) is all it
+            # needs, and the micro-mesh's own normals are not uploaded.
+            frames = shade_kernels.MicroFrames()
+            frames.use_normal_map = int(self.maps.normal_tangent is not None)
+            if frames.use_normal_map:
+                m, base_barycentrics = displaced_micro_mesh_on_base(*args, **kwargs)
+                frames.base_faces = wp.array(m.face_polygons.astype(np.int32), dtype=wp.int32, device=dev)
+                frames.base_barycentrics = wp.array(
+                    base_barycentrics.reshape(-1, 2).astype(np.float32), dtype=wp.vec2, device=dev
+                )
+                del base_barycentrics
+                frames.normals = self._surface.normals
+                frames.tangents = self._surface.tangents
+                frames.normal_map = self._normal_tex.struct
+                normals = wp.empty(0, dtype=wp.vec3, device=dev)
+            else:
+                m = displaced_micro_mesh(*args, **kwargs)
+                normals = wp.array(
+                    m.corner_normals.reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=dev
+                )
             points = wp.array(m.positions.astype(np.float32), dtype=wp.vec3, device=dev)
             indices = wp.array(m.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev)
             self._micro = {
@@ -359,9 +394,9 @@ class Renderer:
                 "indices": indices,
                 "bvh": wp.Mesh(points=points, indices=indices),
                 "uvs": wp.array(m.corner_uvs.reshape(-1, 2).astype(np.float32), dtype=wp.vec2, device=dev),
-                "normals": wp.array(
-                    m.corner_normals.reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=dev
-                ),
+                "normals": normals,
+                "frames": frames,
+                "shading_normals": "normal_map" if frames.use_normal_map else "micro_mesh",
                 # shadow rays start this far off the surface: float32 self-intersection guard
                 "offset": float(1e-5 * max(m.diagonal(), 1e-12)),
                 "subdivision": subdivision,
@@ -424,14 +459,16 @@ _MAP_SOURCES = {
 }
 
 
-def _params(
-    config: ShadeConfig, samples: int, mode: ShadingMode, has_albedo: bool
+def shade_params(
+    config: ShadeConfig, samples: int, mode: ShadingMode | None, has_albedo: bool
 ) -> shade_kernels.ShadeParams:
+    """The device struct of `config` for `mode` (None: a render that reads no mode id, like
+    `ground_truth` or `shading.reference`)."""
     shadows = config.shadows
     if shadows == Shadows.AUTO:
         shadows = Shadows.HARD if mode == ShadingMode.DISPLACEMENT_RAYCAST else Shadows.NONE
     p = shade_kernels.ShadeParams()
-    if mode != ShadingMode.GROUND_TRUTH:  # it has a kernel of its own, which reads no mode id
+    if mode not in (None, ShadingMode.GROUND_TRUTH):  # it has a kernel of its own, which reads no mode id
         p.mode = kernel_id(ShadingModeId, mode)
     p.samples = int(samples)
     p.steps_min, p.steps_max = int(config.steps_min), int(config.steps_max)
@@ -439,6 +476,7 @@ def _params(
     p.raycast_max_steps = int(config.raycast_max_steps)
     p.linear_heights = int(config.interpolation == Interpolation.LINEAR)
     p.shadows = kernel_id(ShadowKind, Shadows(shadows))
+    p.base = kernel_id(SearchBaseId, SearchBase(config.base))
     p.shadow_steps = int(config.shadow_steps)
     p.softness = float(config.softness)
     p.horizon_soft = float(config.horizon_soft)
