@@ -402,7 +402,7 @@ def shade_kernel(
 @wp.struct
 class MicroFrames:
     """Where the ground truth's micro-mesh lies on the low mesh, so that it can decode the
-    tangent-space normal map in the low mesh's MikkTSpace frame (`ground_truth_pixel`). The
+    tangent-space normal map in the low mesh's MikkTSpace frame (`ground_truth_kernel`). The
     default struct (use_normal_map 0) shades with the mesh's own normals instead."""
 
     use_normal_map: int
@@ -413,8 +413,8 @@ class MicroFrames:
     normal_map: MipTexture  # tangent-space, read at level 0
 
 
-@wp.func
-def ground_truth_pixel(
+@wp.kernel
+def ground_truth_kernel(
     cam: CameraParams,
     micro: wp.uint64,
     uvs: wp.array(dtype=wp.vec2),
@@ -424,21 +424,22 @@ def ground_truth_pixel(
     albedo_map: MipTexture,
     lights: wp.array(dtype=Light),
     shadow_offset: float,
-    x: int,
-    y: int,
+    row0: int,
     color_out: wp.array2d(dtype=wp.vec3),
     depth_out: wp.array2d(dtype=float),
     normal_out: wp.array2d(dtype=wp.vec3),
     uv_out: wp.array2d(dtype=wp.vec2),
     shadow_out: wp.array2d(dtype=float),
 ):
-    """Pixel (x, y) of the reference: camera rays against the mesh `micro` (per corner `uvs`),
-    real shadow rays (`mesh_query_ray_anyhit`) towards every light. The shading normal is the
-    interpolated `normals` of the mesh or, with `frames.use_normal_map`, the tangent-space normal
-    map read at level 0 at the hit's uv and decoded in the low mesh's frame at the hit's base
-    point — the frame `shade_kernel` builds there: `interpolate_frame` of the low face's corners
-    at the base point's barycentrics, which are linear over the micro face. Same outputs as
-    `shade_kernel`."""
+    """`ShadingMode.GROUND_TRUTH` (and `shading.reference`): camera rays against the mesh `micro`
+    (per corner `uvs`), real shadow rays (`mesh_query_ray_anyhit`) towards every light. The
+    shading normal is the interpolated `normals` of the mesh or, with `frames.use_normal_map`, the
+    tangent-space normal map read at level 0 at the hit's uv and decoded in the low mesh's frame
+    at the hit's base point — the frame `shade_kernel` builds there: `interpolate_frame` of the
+    low face's corners at the base point's barycentrics, which are linear over the micro face.
+    One thread per pixel, dim = (H, W), rows from `row0`; same outputs as `shade_kernel`."""
+    local_y, x = wp.tid()
+    y = local_y + row0  # rows [row0, row0 + launch rows): the CPU renders row chunks in parallel
     n = params.samples
     acc = PixelSum()
     for s in range(n * n):
@@ -499,47 +500,3 @@ def ground_truth_pixel(
             )
         acc = add_sample(acc, color, normal, uv, q.t, first_vis)
     store_pixel(acc, n, y, x, color_out, depth_out, normal_out, uv_out, shadow_out)
-
-
-@wp.kernel
-def ground_truth_kernel(
-    cam: CameraParams,
-    micro: wp.uint64,
-    uvs: wp.array(dtype=wp.vec2),
-    normals: wp.array(dtype=wp.vec3),
-    frames: MicroFrames,
-    params: ShadeParams,
-    albedo_map: MipTexture,
-    lights: wp.array(dtype=Light),
-    shadow_offset: float,
-    row0: int,
-    color_out: wp.array2d(dtype=wp.vec3),
-    depth_out: wp.array2d(dtype=float),
-    normal_out: wp.array2d(dtype=wp.vec3),
-    uv_out: wp.array2d(dtype=wp.vec2),
-    shadow_out: wp.array2d(dtype=float),
-):
-    """`ShadingMode.GROUND_TRUTH`: the displaced micro-mesh, shaded with the tangent-space normal
-    map in the low mesh's frames where `frames.use_normal_map` (else with `normals`, the
-    micro-mesh's own — or any mesh's: `shading.reference`), real shadow rays
-    (`ground_truth_pixel`). One thread per pixel, dim = (H, W), rows from `row0`."""
-    local_y, x = wp.tid()
-    y = local_y + row0  # rows [row0, row0 + launch rows): the CPU renders row chunks in parallel
-    ground_truth_pixel(
-        cam,
-        micro,
-        uvs,
-        normals,
-        frames,
-        params,
-        albedo_map,
-        lights,
-        shadow_offset,
-        x,
-        y,
-        color_out,
-        depth_out,
-        normal_out,
-        uv_out,
-        shadow_out,
-    )
