@@ -15,7 +15,7 @@ functions of `warpbump.kernels.api`:
    plus ambient.
 
 Everything the kernel reads is built here from public host functions (`procedural.plane`,
-`compute_tangents`, `surface_derivatives`, `camera_params`, `light_struct`), and the normal map
+`DeviceSurface`, `camera_params`, `light_struct`), and the normal map
 itself comes from a second small user kernel (``height_gradient_normal``). With the same mesh,
 maps, camera, lights and a `ShadeConfig(mode="pom", mipmaps=False, base="plane")`, `render_pom` gives the
 built-in `Renderer.render` image to float rounding (``tests/test_kernel_api.py`` checks it).
@@ -40,10 +40,10 @@ from warpbump.config import Camera, Light, ShadeConfig
 from warpbump.encoding import linear_to_srgb
 from warpbump.geometry import procedural
 from warpbump.geometry.mesh import Mesh
-from warpbump.geometry.tangents import compute_tangents
+from warpbump.geometry.surface import DeviceSurface
 from warpbump.io.images import write_image
 from warpbump.kernels import api as wbk
-from warpbump.shading.renderer import SurfaceMaps, camera_params, light_struct, surface_derivatives
+from warpbump.shading.renderer import SurfaceMaps, camera_params, light_struct
 from warpbump.types import ShadingMode
 
 # warpbump's device functions are forward-only; skipping adjoints also halves the compile time.
@@ -263,17 +263,8 @@ def render_pom(
         return wp.array(np.ascontiguousarray(a, dtype=np.float32), dtype=dtype, device=dev)
 
     # the low mesh: BVH + per-corner UVs, normals, MikkTSpace tangents + per-face ∂P/∂u, ∂P/∂v
-    points = vec3_array(mesh.positions)
-    indices = wp.array(mesh.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev)
-    bvh = wp.Mesh(points=points, indices=indices)
-    pu, pv = surface_derivatives(mesh)
-    surf = wbk.Surface()
-    surf.mesh = bvh.id
-    surf.uvs = vec3_array(mesh.require_uvs().reshape(-1, 2), wp.vec2)
-    surf.normals = vec3_array(mesh.shading_normals().reshape(-1, 3))
-    surf.tangents = vec3_array(compute_tangents(mesh).reshape(-1, 4), wp.vec4)
-    surf.face_pu = vec3_array(pu)
-    surf.face_pv = vec3_array(pv)
+    low = DeviceSurface(mesh, dev)  # keep it alive while the kernel runs: it owns the arrays
+    surf = low.struct
 
     hf = wbk.HeightField()
     hf.height = wp.array(np.ascontiguousarray(maps.height, dtype=np.float32), dtype=float, device=dev)

@@ -123,47 +123,93 @@ def bumpy_sphere_pair(res: int):
 
 
 def sphere_report(args, width: int, height: int, report: dict, md: list[str]) -> None:
-    """The curved, seamed subject: every mode (searches with hard shadows) and ground_truth
-    against the high mesh, at 60° and 15°."""
+    """The curved, seamed subject and a baked height-field plane: every mode (searches with hard
+    shadows) and ground_truth against the high mesh itself."""
     res = 512
+    md += [
+        "",
+        "## Baked subjects against the high mesh itself",
+        "",
+        f"Each high mesh is baked at {res}² × 2×2 onto its low mesh and every mode is compared with "
+        "a render of the high mesh (`shading.reference`); searches with hard shadows on the `mesh` "
+        "base (default) and the `plane` base (the textbook methods), the horizon map (16 "
+        "directions, measured on the mesh) read with signed angles (mesh) or as the textbook does "
+        "(plane: dark below the tangent plane), and at POM's hit (`--shadows horizon`); macro "
+        "shadows on (the default). False shadows/lights leave out the reference's own terminator "
+        "(|n·l| < 0.02).",
+        "",
+        "* **bumpy sphere**: 262k triangles, bumps 0.05, 10 per radian, onto an xatlas atlas of a "
+        "1,280-triangle icosphere; light (1, −0.25, 0.15), its terminator across the view.",
+        "* **height-field plane**: z = w·(0.07·sin(4πx)·cos(3πy) + 0.02·sin(11πx + 7πy)) over the "
+        "2 × 2 plane, w = (1 − x⁸)(1 − y⁸) taking it to 0 at the border (so that the outlines "
+        "agree), 320k triangles, onto the two-triangle plane; light (1, −0.6, 0.5).",
+        "",
+    ]
     high, low, baked = bumpy_sphere_pair(res)
+    subject_report(
+        args,
+        "sphere",
+        "bumpy sphere",
+        high,
+        low,
+        baked,
+        (1.0, -0.25, 0.15),
+        (60, 15),
+        3.2,
+        width,
+        height,
+        report,
+        md,
+    )
+    high, low, baked = heightfield_plane_pair(res)
+    subject_report(
+        args,
+        "heightfield",
+        "height-field plane",
+        high,
+        low,
+        baked,
+        (1.0, -0.6, 0.5),
+        (45, 15),
+        3.0,
+        width,
+        height,
+        report,
+        md,
+    )
+
+
+def subject_report(
+    args, name, title, high, low, baked, light, elevations, distance, width, height, report, md
+):
+    """Every mode of `baked` on `low` against the render of `high`, at each camera elevation."""
+    res = baked.height.shape[0]
     maps = SurfaceMaps.from_mapset(baked)
     renderer = Renderer(low, maps, device=args.device)
     truth_renderer = MeshRender(high, device=args.device)
-    light = (1.0, -0.25, 0.15)
     lights = [Light(direction=light)]
     chart = baked.coverage > 0
-    md += [
-        "",
-        "## A curved, seamed subject against the high mesh itself",
-        "",
-        f"Bumpy sphere (262k triangles, bumps 0.05, 10 per radian) baked at {res}² × 2×2 onto an "
-        "xatlas atlas of a 1,280-triangle icosphere; light (1, −0.25, 0.15), its terminator across "
-        "the view; searches with hard shadows on the `mesh` base (default) and the `plane` base "
-        "(the textbook methods); reference: a render of the high mesh (`shading.reference`). "
-        "False shadows/lights leave out the reference's own terminator (|n·l| < 0.02).",
-        "",
-    ]
-    for elevation in (60, 15):
+    for elevation in elevations:
         e = np.radians(elevation)
-        cam = Camera(position=(0.0, -3.2 * np.cos(e), 3.2 * np.sin(e)), fov=40, width=width, height=height)
+        cam = Camera(
+            position=(0.0, -distance * np.cos(e), distance * np.sin(e)), fov=40, width=width, height=height
+        )
         truth = truth_renderer.render(cam, lights, ShadeConfig())
         images, metrics = {}, {}
         modes = [ShadingMode.GROUND_TRUTH, *modes_the_maps_allow(maps)]
-        for base in ("mesh", "plane"):
-            for mode in modes:
-                if base == "plane" and mode not in SEARCHES:
-                    continue
-                key = mode.value if base == "mesh" else f"{mode.value} (plane)"
-                shadows = "hard" if mode in SEARCHES else "auto"
-                img = renderer.render(cam, lights, ShadeConfig(mode=mode, base=base, shadows=shadows))
-                images[key] = img
-                metrics[key] = compare(img, truth, (res, res), light=light, chart=chart)
-        name = f"sphere_{elevation}"
-        report[name] = metrics
-        md.append(
-            markdown_table(metrics, f"bumpy sphere, {elevation}° elevation ({truth.info['device_name']})")
-        )
+        rows = [(m.value, m, "mesh", "hard" if m in SEARCHES else "auto") for m in modes]
+        rows.append(("pom, horizon shadows", ShadingMode.POM, "mesh", "horizon"))
+        rows += [
+            (f"{m.value} (plane)", m, "plane", "hard" if m in SEARCHES else "auto")
+            for m in (ShadingMode.HORIZON, *SEARCHES)
+        ]
+        for key, mode, base, shadows in rows:
+            img = renderer.render(cam, lights, ShadeConfig(mode=mode, base=base, shadows=shadows))
+            images[key] = img
+            metrics[key] = compare(img, truth, (res, res), light=light, chart=chart)
+        key = f"{name}_{elevation}"
+        report[key] = metrics
+        md.append(markdown_table(metrics, f"{title}, {elevation}° elevation ({truth.info['device_name']})"))
         tiles = [("high mesh", linear_to_srgb(truth.color))] + [
             (m, linear_to_srgb(i.color)) for m, i in images.items()
         ]
@@ -171,8 +217,34 @@ def sphere_report(args, width: int, height: int, report: dict, md: list[str]) ->
             (f"|error| {m}", heat_map(np.abs(i.color - truth.color).max(axis=-1), 0.25))
             for m, i in images.items()
         ]
-        write_sheet(os.path.join(args.out, f"{name}.png"), tiles, columns=(len(tiles) + 1) // 2)
+        write_sheet(os.path.join(args.out, f"{key}.png"), tiles, columns=(len(tiles) + 1) // 2)
         print(md[-1], flush=True)
+
+
+def heightfield_plane_pair(res: int):
+    """(high, low, maps): a smooth height field over the 2 × 2 plane as a 400² grid mesh, baked
+    onto the two-triangle plane at res²."""
+    import warpbump as wb
+    from warpbump.geometry.mesh import Mesh
+
+    n = 400
+    t = np.linspace(-1.0, 1.0, n + 1)
+    gx, gy = np.meshgrid(t, t)
+    # a window takes the relief to 0 at the border, where the low plane's outline is the high
+    # mesh's too: per-pixel modes cannot move a silhouette against the background
+    window = (1 - gx**8) * (1 - gy**8)
+    waves = 0.07 * np.sin(4 * np.pi * gx) * np.cos(3 * np.pi * gy) + 0.02 * np.sin(
+        11 * np.pi * gx + 7 * np.pi * gy
+    )
+    z = window * waves
+    pos = np.stack([gx, gy, z], -1).reshape(-1, 3)
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    high = Mesh(pos, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)]), name="height_field")
+    low = procedural.plane(2.0, 1)
+    maps = (*wb.BakeConfig().maps, "horizon")
+    config = wb.BakeConfig(size=res, samples=2, front=0.12, rear=0.12, maps=maps, horizon_directions=16)
+    return high, low, wb.bake(high, low, config)
 
 
 SEARCHES = (ShadingMode.STEEP_PARALLAX, ShadingMode.POM, ShadingMode.RELIEF, ShadingMode.DISPLACEMENT_RAYCAST)

@@ -3,6 +3,9 @@ charts, seams, non-square atlases). Truths about them live with the tests that u
 
 from __future__ import annotations
 
+import numpy as np
+
+from warpbump.config import Camera
 from warpbump.geometry import procedural
 from warpbump.geometry.mesh import Mesh
 
@@ -23,3 +26,21 @@ def rectangle(width: float, height: float, segments: int = 1) -> Mesh:
     the same aspect ratio its texels are square in world units."""
     m = procedural.plane(1.0, segments)
     return m.replace(positions=m.positions * [width, height, 1.0])
+
+
+def hit_points(cam: Camera, depth: np.ndarray) -> np.ndarray:
+    """(H, W, 3) world points at `depth` (an `Image.depth`) along each pixel-centre ray of a
+    one-sample perspective look-at camera (forward = target − eye, right = forward × up, the
+    vertical field of view `fov`): where each pixel's shading happened."""
+    eye, target, up = (np.array(v, float) for v in (cam.position, cam.target, cam.up))
+    fwd = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(fwd, up)
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, fwd)
+    half = np.tan(np.radians(cam.fov) / 2)
+    ys, xs = np.mgrid[0 : cam.height, 0 : cam.width] + 0.5
+    sx = (2 * xs / cam.width - 1) * half * cam.width / cam.height
+    sy = (1 - 2 * ys / cam.height) * half
+    d = fwd + sx[..., None] * right + sy[..., None] * true_up
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    return eye + d * np.where(np.isfinite(depth), depth, 0)[..., None]

@@ -245,8 +245,9 @@ def test_default_distances_are_derived_per_side_and_recorded(device):
 
 def test_non_square_map_of_a_rectangle_matches_the_analytic_surface(device):
     """A 2 × 1 rectangle baked at 64 × 32 (square texels of 1/32 mesh units): normals and heights
-    at the texel centres of every row and column, and the horizon map is the horizon of the baked
-    height field at that texel size."""
+    at the texel centres of every row and column, and the horizon map (measured on the mesh) is
+    on this flat base the horizon of the baked height field at that texel size, signed: below 0
+    where the surface falls away on every side of a texel along a direction."""
     from warpbump.baking.horizon import horizon_map
 
     high, normal = height_field_grid(160, amp=0.02, k=1.0, size=2.0)
@@ -265,7 +266,8 @@ def test_non_square_map_of_a_rectangle_matches_the_analytic_surface(device):
     expected = horizon_map(
         maps.height, 1.0 / 32, directions=8, max_distance=32, border="clamp", device=device
     )
-    np.testing.assert_allclose(maps.horizon, expected, atol=1e-4)
+    np.testing.assert_allclose(np.maximum(maps.horizon, 0.0), expected, atol=1e-4)
+    assert (maps.horizon < -0.01).mean() > 0.05  # the crests see below their tangent plane
 
 
 def test_supersampling_averages_decoded_normals(device):
@@ -294,7 +296,8 @@ def test_horizon_map_from_baked_height(device):
     maps = bake(high, low, BakeConfig(size=48, maps=("height", "horizon"), horizon_distance=8, device=device))
     assert maps.horizon.shape == (48, 48, 8) and maps.normal_tangent is None
     expected = horizon_map(maps.height, 2.0 / 48, directions=8, max_distance=8, border="clamp", device=device)
-    np.testing.assert_allclose(maps.horizon, expected, atol=1e-4)
+    np.testing.assert_allclose(np.maximum(maps.horizon, 0.0), expected, atol=1e-4)
+    assert (maps.horizon < -0.01).mean() > 0.02  # the crests see below their tangent plane
     assert maps.horizon.max() > 0.1  # the bumps do cast horizons
 
 

@@ -59,3 +59,14 @@ def test_every_flagged_setting_is_a_flag_of_its_command(command, config):
             assert f.flag in flags, f.name
             action = next(a for a in sub._actions if f.flag in a.option_strings)
             assert action.dest == f.name and action.default is None  # None: the config's default
+
+
+def test_a_setting_on_by_default_can_be_switched_off_from_the_command_line():
+    """`macro_shadows` defaults to on: `--no-macro-shadows` turns it off, `--macro-shadows` and
+    no flag leave the config's default."""
+    from warpbump.cli.common import given_settings
+
+    parser = build_parser()
+    for argv, want in (([], True), (["--macro-shadows"], True), (["--no-macro-shadows"], False)):
+        args = parser.parse_args(["shade", "m.obj", "--maps", "d", "--out", "o.png", *argv])
+        assert ShadeConfig(**given_settings(args, ShadeConfig)).macro_shadows is want, argv

@@ -178,19 +178,25 @@ def test_shadows_match_oracle(device, rng, linear):
 
 
 @pytest.mark.parametrize("soft_width", [0.0, 0.1])
-def test_horizon_visibility_matches_oracle(device, rng, soft_width):
-    """Non-square texels (12 rows × 20 columns) so the texel-space azimuth matters."""
-    hmap = f32(rng.uniform(0.0, 1.2, size=(12, 20, 8)))
+@pytest.mark.parametrize("signed", [False, True])
+def test_horizon_visibility_matches_oracle(device, rng, soft_width, signed):
+    """Non-square texels (12 rows × 20 columns) so the texel-space azimuth matters; signed maps
+    (the mesh's horizons, some below the tangent plane) with lights down to 30° below it."""
+    lo, hi = (-0.9, 0.9) if signed else (0.0, 1.2)
+    hmap = f32(rng.uniform(lo, hi, size=(12, 20, 8)))
     n = 500
     uv = f32(rng.uniform(-0.2, 1.2, size=(n, 2)))
-    lights = -random_rays(rng, n, -5.0, 85.0)
+    lights = -random_rays(rng, n, -30.0 if signed else -5.0, 85.0)
     for wrap in (0, 1):
-        got = run_horizon(hmap, uv, lights, wrap, soft_width, device)
+        got = run_horizon(hmap, uv, lights, wrap, soft_width, device, signed_map=int(signed))
         want = np.array(
-            [o_horizon(hmap, u, v, l, wrap, soft_width) for (u, v), l in zip(uv, lights, strict=True)]
+            [o_horizon(hmap, u, v, l, wrap, soft_width, signed) for (u, v), l in zip(uv, lights, strict=True)]
         )
         ok = np.abs(got - want[:, 0]) <= VIS_TOL
         assert ok.mean() >= 0.99 and np.all(want[~ok, 1] < 1e-5)
+        if signed:  # lights below the tangent plane do get through a negative horizon
+            below = lights[:, 2] < 0
+            assert (got[below] > 0.5).mean() > 0.2
 
 
 # --------------------------------------------------------------------------------------------

@@ -176,7 +176,9 @@ def test_renderer_attaches_max_mip():
     maps = SurfaceMaps.from_height(demo_height_field(32), 0.05, 2.0 / 32, mid_level=1.0, device="cpu")
     r = Renderer(procedural.plane(2.0, 1), maps, device="cpu")
     assert r._hf.max_levels == len(max_mip_sizes(32, 32)) == 6
-    np.testing.assert_array_equal(r._max_mip.level(0), o_max_mip(maps.height, True)[0].astype(np.float32))
+    np.testing.assert_array_equal(
+        r._hf_arrays[1].level(0), o_max_mip(maps.height, True)[0].astype(np.float32)
+    )
 
 
 # --------------------------------------------------------------------------------------------

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pytest
 from oracles import heightmodes as th
+from oracles.smooth_base import o_heights_over_smooth_base, o_offset_at
 
 from warpbump.baking.height_normals import demo_height_field, normals_from_height
 from warpbump.config import Camera, Light, ShadeConfig
@@ -46,7 +47,7 @@ from warpbump.displacement.displace import bilinear
 from warpbump.geometry import procedural
 from warpbump.geometry.mesh import Mesh
 from warpbump.geometry.tangents import compute_tangents
-from warpbump.shading.ground_truth import displaced_micro_mesh
+from warpbump.shading.ground_truth import displaced_micro_mesh_on_base
 from warpbump.shading.renderer import Renderer, SurfaceMaps, surface_derivatives
 from warpbump.types import ShadingMode
 
@@ -219,6 +220,9 @@ CASES = [
     _case("bump", mode=MODE.BUMP),
     _case("horizon", mode=MODE.HORIZON),
     _case("horizon_soft", mode=MODE.HORIZON, horizon_soft=0.1),
+    _case("normal_horizon_shadows", mode=MODE.NORMAL, shadows="horizon"),
+    _case("parallax_limited_horizon", mode=MODE.PARALLAX_LIMITED, shadows="horizon"),
+    _case("pom_horizon", mode=MODE.POM, shadows="horizon"),
     _case("parallax", mode=MODE.PARALLAX),
     _case("parallax_limited", mode=MODE.PARALLAX_LIMITED),
     _case("steep_parallax", mode=MODE.STEEP_PARALLAX),
@@ -281,6 +285,7 @@ class Data:
     object_map: np.ndarray | None
     albedo: np.ndarray | None
     horizon: np.ndarray
+    macro_offset: float  # `ShadeParams.macro_offset`
 
 
 @functools.cache
@@ -302,21 +307,26 @@ def data(name: str) -> Data:
         object_map=None if maps.normal_object is None else f32(maps.normal_object),
         albedo=None if maps.albedo is None else f32(maps.albedo),
         horizon=f32(maps.horizon),
+        macro_offset=float(np.float32(1e-5 * max(m.diagonal(), 1e-12))),
     )
 
 
 @functools.cache
 def micro(name: str) -> dict:
-    """The ground truth's micro-mesh as `Renderer.micro_mesh` builds it, float32."""
+    """The ground truth's micro-mesh as `Renderer.micro_mesh` builds it, float32: over the smooth
+    base on the curved scenes (their atlases have no overlap and stay in [0, 1]), its heights
+    h − φ and the base's φ from the float64 oracle (`oracles.smooth_base`)."""
     s = scene(name)
-    mm = displaced_micro_mesh(
-        s.mesh,
-        s.maps.height,
-        s.maps.scale,
-        s.maps.mid_level,
-        subdivision=MICRO_SUBDIVISION,
-        wrap=s.maps.wrap,
-        device="cpu",
+    args = (s.mesh, s.maps.height, s.maps.scale, s.maps.mid_level)
+    kwargs = {}
+    if name in ("bent", "mirror"):
+        signed = np.float32(s.maps.scale) * (s.maps.height.astype(np.float32) - np.float32(s.maps.mid_level))
+        over = o_heights_over_smooth_base(s.mesh, signed)
+        lo, hi = float(over.min()), float(over.max())
+        args = (s.mesh, (over - lo) / (hi - lo), hi - lo, -lo / (hi - lo))
+        kwargs["base_offset"] = lambda faces, bary: o_offset_at(s.mesh, faces, bary)
+    mm, _ = displaced_micro_mesh_on_base(
+        *args, subdivision=MICRO_SUBDIVISION, wrap=s.maps.wrap, device="cpu", **kwargs
     )
     return {
         "tri_p": f32(mm.corner_positions()),
@@ -581,6 +591,7 @@ class ModeOut:
     normal: np.ndarray | None
     shadow_kind: int = 0
     hit_zs: list = field(default_factory=lambda: [0.0])
+    base: np.ndarray | None = None  # the base point under the shaded point (None: point)
 
 
 def o_mode_flat(c: Ctx) -> ModeOut:
@@ -656,12 +667,14 @@ def o_mode_search(c: Ctx) -> ModeOut:
     _found, u, v, z, t, _steps, margin = hit
     c.ties.note(f"{mode.value} step", margin, Z_TIE * f.scale)
     uv = np.array([u, v])
+    point = c.p + o_uvz_to_world(c.pu, c.pv, c.n_smooth, ray * t)
     return ModeOut(
         uv,
-        c.p + o_uvz_to_world(c.pu, c.pv, c.n_smooth, ray * t),
+        point,
         None,
         shadow_kind=0 if _shadows(cfg) == "none" else 2,
         hit_zs=o_search_hit_z(c, uv, z),
+        base=point - c.n_smooth * z,
     )
 
 
@@ -755,7 +768,9 @@ def o_visibility(c: Ctx, to_light, shadow_kind: int, uv, hit_z: float) -> float:
         return 0.0
     if shadow_kind == 1:
         lv = o_world_to_uvz(c.pu, c.pv, c.n_smooth, to_light)
-        vis, margin = th.o_horizon(c.d.horizon, float(uv[0]), float(uv[1]), lv, f.wrap, cfg.horizon_soft)
+        vis, margin = th.o_horizon(
+            c.d.horizon, float(uv[0]), float(uv[1]), lv, f.wrap, cfg.horizon_soft, False
+        )
         c.ties.note("horizon angle", margin, ANGLE_TIE)
         return vis
     if shadow_kind == 2:
@@ -780,6 +795,18 @@ def o_visibility(c: Ctx, to_light, shadow_kind: int, uv, hit_z: float) -> float:
             c.ties.note("shadow texel edge", 0.0, 1.0)
         return hard if is_hard else soft
     return 1.0
+
+
+def o_macro_visibility(c: Ctx, base: np.ndarray, to_light: np.ndarray, light: Light) -> float:
+    """`macro_visibility`: 0 where the ray from base + N·(max(z_top, 0) + offset) towards the
+    light meets the low mesh before it (offset = 1e-5 × the mesh's diagonal), else 1."""
+    f = c.d.field
+    z_top = float(np.float32(f.scale * (1.0 - f.mid)))
+    origin = base + c.n_smooth * (max(z_top, 0.0) + c.d.macro_offset)
+    max_t = np.inf if light.position is None else float(np.linalg.norm(f32(light.position) - origin))
+    hit, tie = o_any_hits(origin[None], to_light[None], np.array([max_t]), c.d.tri_p)
+    c.ties.note("macro shadow ray at a mesh edge", float(tie[0]), 1.0)
+    return 0.0 if hit[0] else 1.0
 
 
 def _shadows(cfg: ShadeConfig) -> str:
@@ -814,6 +841,8 @@ def o_shade(c: Ctx, lights, eye: np.ndarray) -> list[Sample]:
     of every possible outcome (one, except for the ambiguous shadow start of `o_search_hit_z`)."""
     d, cfg = c.d, c.cfg
     m = MODES[ShadingMode(cfg.mode)](c)
+    if _shadows(cfg) == "horizon" and cfg.mode not in (MODE.FLAT, MODE.SMOOTH):
+        m.shadow_kind = 1  # the horizon map at the uv the mode shades
     normal = m.normal
     if normal is None:
         normal = o_tangent_to_world(c.frame, o_texture(d.normal_map, m.uv, bool(d.field.wrap)))
@@ -826,6 +855,8 @@ def o_shade(c: Ctx, lights, eye: np.ndarray) -> list[Sample]:
         for k, light in enumerate(lights):
             to_light = o_light_direction(light, m.point)
             vis = o_visibility(c, to_light, m.shadow_kind, m.uv, hit_z)
+            if cfg.macro_shadows and vis > 0.0:
+                vis *= o_macro_visibility(c, m.point if m.base is None else m.base, to_light, light)
             if k == 0:
                 first_vis = vis
             color = color + o_blinn_phong(

@@ -299,6 +299,9 @@ class ShadeConfig:
     base: str = setting(
         "mesh", "what searches and shadows march over: the low mesh or a tangent plane", closed_set=SearchBase
     )
+    macro_shadows: bool = setting(
+        True, "shadows the low mesh casts on itself (a shadow ray against its BVH), in every mode"
+    )
     shadow_steps: int = setting(32, "steps of a height-field shadow ray", lo=1, hi=4096, flag=None)
     softness: float = setting(4.0, "penumbra of soft shadows", lo=0, flag=None)
     horizon_soft: float = setting(

@@ -269,6 +269,9 @@ class Shadows(str, enum.Enum):
     HARD = "hard"
     SOFT = "soft"
     """A penumbra from the closest approach of the shadow ray (`ShadeConfig.softness`)."""
+    HORIZON = "horizon"
+    """The horizon map read at the shaded uv, after the mode's offset (no march; needs a horizon
+    map). In every mode but flat and smooth: ``normal`` with it is the ``horizon`` mode."""
 
 
 ShadowKind = _kernel_twin(

@@ -119,10 +119,11 @@ def k_horizon(
     light: wp.array(dtype=wp.vec3),
     wrap: int,
     soft_width: float,
+    signed_map: int,
     out: wp.array(dtype=float),
 ):
     i = wp.tid()
-    out[i] = horizon_visibility(horizon, uv[i], light[i], wrap, soft_width)
+    out[i] = horizon_visibility(horizon, uv[i], light[i], wrap, soft_width, signed_map)
 
 
 # --------------------------------------------------------------------------------------------
@@ -206,7 +207,7 @@ def run_shadow(field, uv, z, lights, steps, softness, linear):
     return hard.numpy().astype(np.float64), soft.numpy().astype(np.float64)
 
 
-def run_horizon(horizon, uv, lights, wrap, soft_width, device):
+def run_horizon(horizon, uv, lights, wrap, soft_width, device, signed_map=0):
     n = len(uv)
     out = wp.zeros(n, dtype=float, device=device)
     wp.launch(
@@ -218,6 +219,7 @@ def run_horizon(horizon, uv, lights, wrap, soft_width, device):
             wp_vec(lights, wp.vec3, device),
             wrap,
             soft_width,
+            signed_map,
         ],
         outputs=[out],
         device=device,
@@ -428,10 +430,11 @@ def o_shadow(f, u, v, z, light, steps, softness, linear):
     return hard, 1.0 - min(max(worst * softness, 0.0), 1.0), margin
 
 
-def o_horizon(hmap, u, v, light, wrap, soft_width):
-    """(visibility, margin |θ_L − H|)."""
+def o_horizon(hmap, u, v, light, wrap, soft_width, signed=False):
+    """(visibility, margin |θ_L − H|). Unsigned: a light at or below the tangent plane is 0;
+    signed: compared with the horizon like any other."""
     rows, cols, k = hmap.shape
-    if light[2] <= 1e-8:
+    if not signed and light[2] <= 1e-8:
         return 0.0, np.inf
     phi = math.atan2(light[1] * rows, light[0] * cols) % (2 * np.pi)
     s = phi * k / (2 * np.pi)
@@ -440,7 +443,7 @@ def o_horizon(hmap, u, v, light, wrap, soft_width):
     h0 = o_bilinear(hmap[:, :, k0 % k], u, v, wrap)
     h1 = o_bilinear(hmap[:, :, (k0 + 1) % k], u, v, wrap)
     hz = (1 - w) * h0 + w * h1
-    theta = math.asin(min(light[2], 1.0))
+    theta = math.asin(min(max(light[2], -1.0), 1.0))
     if soft_width <= 0:
         return float(theta > hz), abs(theta - hz)
     x = min(max((theta - (hz - soft_width)) / (2 * soft_width), 0.0), 1.0)

@@ -212,7 +212,7 @@ def bake(
     t_trace = time.perf_counter()
     t_texels = t_trace - t_texels
 
-    result, rays = _finish(out, config, maps, front, rear, width, height, dev)
+    result, rays = _finish(out, low, config, maps, front, rear, width, height, dev)
     result.info["warnings"] = bake_warnings(result.info)
     if atlas_info.source == "xatlas":
         result.unwrapped_low = low
@@ -409,7 +409,7 @@ def bake_warnings(info: dict) -> list[str]:
     return []
 
 
-def _finish(out, config, maps, front, rear, width, height, dev) -> tuple[MapSet, int]:
+def _finish(out, low, config, maps, front, rear, width, height, dev) -> tuple[MapSet, int]:
     """Statistics, masks and padding on the device, then one copy of each requested map to
     the host. Returns the MapSet and the number of rays cast."""
     counts = wp.empty((height, 4), dtype=wp.int64, device=dev)
@@ -457,7 +457,16 @@ def _finish(out, config, maps, front, rear, width, height, dev) -> tuple[MapSet,
     }
     horizon = None
     if "horizon" in maps:
-        horizon = _horizon(height_map, out["texel_size"], out["coverage"], covered_n > 0, config, dev)
+        from .horizon import mesh_horizon_map
+
+        # on the low mesh itself: its curvature and seams count, the angles are signed
+        horizon = mesh_horizon_map(
+            low,
+            height_map,
+            directions=config.horizon_directions,
+            max_distance=config.horizon_distance,
+            device=dev.alias,
+        )
     result = MapSet(
         normal_tangent=normal_ts,
         normal_object=normal_os,
@@ -469,32 +478,6 @@ def _finish(out, config, maps, front, rear, width, height, dev) -> tuple[MapSet,
         info=info,
     )
     return result, rays
-
-
-def _horizon(
-    height_map: np.ndarray,
-    texel_size: wp.array,
-    coverage: wp.array,
-    any_covered: bool,
-    config: BakeConfig,
-    dev,
-):
-    """Horizon angles of the (padded) baked height field, with each texel's own world size.
-    Texels far outside every chart borrow the nearest chart's texel size."""
-    from .horizon import horizon_map
-
-    size = (
-        Dilation(coverage, None, device=dev).apply_array(texel_size) if any_covered else texel_size
-    ).numpy()
-    size = np.where(size > 0, size, size[size > 0].mean() if (size > 0).any() else 1.0)
-    return horizon_map(
-        height_map,
-        size,
-        directions=config.horizon_directions,
-        max_distance=config.horizon_distance,
-        border="clamp",
-        device=dev,
-    )
 
 
 def _settings(config: BakeConfig, front: float, rear: float, maps, has_cage: bool) -> dict:

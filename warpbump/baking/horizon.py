@@ -4,6 +4,9 @@
 from +u towards +v, +v up the image), the elevation angle of the horizon in radians: a light in
 that direction is self-shadowed when its elevation above the tangent plane is lower. The exact
 rule is in `warpbump.kernels.horizon`.
+
+``mesh_horizon_map(low, height)`` measures the same angles through a low mesh (what a bake
+writes): the base's curvature and its UV seams are accounted for, and the angles are signed.
 """
 
 from __future__ import annotations
@@ -11,10 +14,13 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from ..kernels.horizon import horizon_kernel
+from ..geometry.mesh import Mesh
+from ..geometry.surface import DeviceSurface, surface_derivatives
+from ..kernels.horizon import horizon_kernel, mesh_horizon_kernel
 from ..runtime.device import resolve_device
 from ..runtime.launch import launch_in_row_chunks
 from ..types import BorderMode, InputError
+from .smooth_base import over_smooth_base, texel_base_points
 
 
 def horizon_map(
@@ -62,6 +68,63 @@ def horizon_map(
     def launch(row0: int, n_rows: int) -> None:
         dim = (n_rows, cols, directions)
         wp.launch(horizon_kernel, dim=dim, inputs=[*inputs, row0], outputs=[out], device=dev)
+
+    launch_in_row_chunks(dev, rows, launch)
+    return out.numpy()
+
+
+def mesh_horizon_map(
+    low: Mesh,
+    height: np.ndarray,
+    *,
+    directions: int = 8,
+    max_distance: int = 32,
+    device: str | None = None,
+) -> np.ndarray:
+    """Signed horizon angles of the displaced surface of `low`, measured on the mesh
+    (`kernels.horizon.mesh_horizon_kernel`).
+
+    Args:
+        low: the low mesh, with UVs; its shading normals are the n̂ of the height convention.
+        height: (H, W) signed distances along n̂ in mesh units (the bake's height map, padded so
+            that bilinear reads at chart borders see chart values).
+        directions: K azimuths. max_distance: how far to look, in texels (of each texel's face).
+
+    Returns:
+        (H, W, K) float32 horizon elevations in radians, in [−π/2, π/2), relative to the tangent
+        plane of n̂; 0 for texels outside every chart.
+
+    Raises:
+        InputError: bad shapes, non-finite heights, non-positive counts.
+    """
+    h = np.asarray(height)
+    if h.ndim != 2 or min(h.shape) < 1:
+        raise InputError(f"height field must be 2-D (H, W), got shape {h.shape}")
+    if not np.isfinite(h).all():
+        raise InputError("height field contains NaN or infinite values")
+    if directions < 1 or max_distance < 1:
+        raise InputError("directions and max_distance must be ≥ 1")
+    dev = resolve_device(device)
+    rows, cols = h.shape
+    faces, barys = texel_base_points(low, cols, rows, dev)
+    surface = DeviceSurface(low, dev, smooth_base=True)
+    pu, pv = surface_derivatives(low)
+    step = max(float(np.linalg.norm(pu, axis=1).max()) / cols, float(np.linalg.norm(pv, axis=1).max()) / rows)
+    # the walk's samples lie within max_distance steps of the texel's base point, and the
+    # surface within max|height| of the mesh: the closest low face is never farther than that
+    query = float((max_distance + 1) * step + np.abs(h).max()) or 1.0
+    # measured from the smooth base, the heights read between texel centres have no ridge at
+    # the low edges (the walk's nearest samples would turn one into a wrong horizon)
+    smooth = over_smooth_base(surface, faces, barys, h)
+    h_wp = wp.array(smooth, dtype=float, device=dev)
+    out = wp.zeros((rows, cols, directions), dtype=float, device=dev)
+    faces_wp = wp.array(np.ascontiguousarray(faces), dtype=wp.int32, device=dev)
+    barys_wp = wp.array(np.ascontiguousarray(barys), dtype=wp.vec2, device=dev)
+    inputs = [surface.struct, h_wp, faces_wp, barys_wp, int(directions), int(max_distance), query]
+
+    def launch(row0: int, n_rows: int) -> None:
+        dim = (n_rows, cols, directions)
+        wp.launch(mesh_horizon_kernel, dim=dim, inputs=[*inputs, row0], outputs=[out], device=dev)
 
     launch_in_row_chunks(dev, rows, launch)
     return out.numpy()

@@ -49,7 +49,8 @@ def add_setting_flags(parser: argparse.ArgumentParser, config: type) -> None:
         s = f.setting
         kw = {"dest": f.name, "default": None}
         if f.type == "bool":
-            kw["action"] = "store_true"
+            # a setting that is on by default needs its --no- flag
+            kw["action"] = argparse.BooleanOptionalAction if f.default is True else "store_true"
         elif s.kind == Kind.MAPS:
             kw.update(nargs="+", metavar="MAP")
         elif s.closed_set is not None:
@@ -67,7 +68,7 @@ def add_setting_flags(parser: argparse.ArgumentParser, config: type) -> None:
 def _flag_help(f: SettingField) -> str:
     s = f.setting
     if f.type == "bool":
-        return s.doc
+        return f"{s.doc} (default: on)" if f.default is True else s.doc
     if s.kind == Kind.MAPS:
         return f"{s.doc}: {' '.join(values(MapName))} (default: all but horizon)"
     default = f.default.value if isinstance(f.default, enum.Enum) else f.default

@@ -113,6 +113,7 @@ def displace(
     wrap: bool = True,
     keep_hard_edges: bool = True,
     directions: np.ndarray | None = None,
+    extra: np.ndarray | None = None,
     device=None,
 ) -> DisplacedMesh:
     """Move every welded vertex of `mesh` by the map `height` (rules in the module docstring).
@@ -133,6 +134,10 @@ def displace(
             passes the base's smooth normals interpolated by `tessellate` — the direction the
             bake measured heights along, which, unlike the tessellation's own vertex normals, does
             not jump at the base's edges.
+        extra: optional (F, 3) per-corner displacement in mesh units added to the map's (normal
+            mode), averaged per welded position like the map's samples: the height of the base
+            the map is measured from, where that is not the mesh itself (the ground truth over
+            the low mesh's smooth base, `warpbump.baking.smooth_base`).
         device: optional Warp device name, validated only; sampling runs in NumPy float64
             (`bilinear`, the twin of `kernels.sampling.sample_bilinear`).
 
@@ -179,8 +184,19 @@ def displace(
         mean_h = np.bincount(copy_vertex, weights=h, minlength=n_vertices)
         mean_h = np.divide(mean_h, n_copies, out=np.zeros(n_vertices), where=used)
         displacement = np.where(used, scale * (mean_h - mid_level), 0.0)
+        if extra is not None:
+            e = np.asarray(extra, dtype=np.float64)
+            if e.shape != base.faces.shape or not np.isfinite(e).all():
+                raise InputError(f"extra must be finite with shape {base.faces.shape}, got {e.shape}")
+            mean_e = np.bincount(corner_vertex, weights=e.reshape(-1), minlength=n_vertices)
+            counts = np.bincount(corner_vertex, minlength=n_vertices)
+            displacement = displacement + np.divide(
+                mean_e, counts, out=np.zeros(n_vertices), where=counts > 0
+            )
         offsets = normals * displacement[:, None]
     else:
+        if extra is not None:
+            raise InputError("extra displacement applies to normal mode only")
         offsets = _vector_offsets(base, normals, image, scale, mid_level, bool(wrap))
         offsets = _mean_per_copy_then_vertex(offsets, copy_of_corner, copy_vertex, n_copies, used)
         displacement = np.einsum("ij,ij->i", offsets, normals)

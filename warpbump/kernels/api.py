@@ -25,7 +25,8 @@ Host-side helpers fill the structs: `warpbump.shading.renderer.camera_params(cam
 `warpbump.shading.textures.build_mip_texture(...).struct` → `MipTexture`,
 `warpbump.shading.textures.build_max_mip(...).attach(hf)` → a `HeightField`'s maximum mip-map,
 `warpbump.geometry.tangents.compute_tangents` (per-corner MikkTSpace tangents) and
-`warpbump.shading.renderer.surface_derivatives` (per-face ∂P/∂u, ∂P/∂v) → the arrays of a `Surface`.
+`warpbump.geometry.surface.DeviceSurface(mesh, device).struct` → a `Surface` (its BVH, frames,
+∂P/∂u, ∂P/∂v and face neighbours).
 ``examples/custom_pom_kernel.py`` is a complete user kernel (parallax occlusion mapping on a
 plane) that reproduces the built-in renderer's ``pom`` mode to float rounding.
 
@@ -186,11 +187,13 @@ direction (going into the surface, z < 0).
     Horizon elevation (radians) towards the light's azimuth (texel space), hat-blended between
     the map's K azimuths 2πk/K and bilinear in uv (Sloan & Cohen 2000).
 ``horizon_visibility(horizon: array3d(float), uv: vec2, light: vec3, hf_wrap: int,
-  soft_width: float) -> float``
+  soft_width: float, signed_map: int) -> float``
     Horizon-map shadow ∈ [0, 1]: asin(light.z) against `horizon_angle`, hard (soft_width ≤ 0)
-    or a smoothstep of ±soft_width radians. Max 1988, "Horizon Mapping: Shadows for
-    Bump-Mapped Surfaces" (The Visual Computer 4); Sloan & Cohen 2000, "Interactive Horizon
-    Mapping" (EGWR 2000). The map comes from `warpbump.baking.horizon.horizon_map`.
+    or a smoothstep of ±soft_width radians; signed_map = 0 darkens every light at or below the
+    tangent plane, 1 compares it with the (signed) horizon too. Max 1988, "Horizon Mapping:
+    Shadows for Bump-Mapped Surfaces" (The Visual Computer 4); Sloan & Cohen 2000, "Interactive
+    Horizon Mapping" (EGWR 2000). The map comes from `warpbump.baking.horizon.horizon_map`
+    (unsigned) or `mesh_horizon_map` (signed, measured on a low mesh).
 
 On the low mesh — `warpbump.kernels.onmesh` (the ``mesh`` base: world-space rays whose every
 sample is taken back to surface coordinates through the low mesh's BVH; shell maps, Porumbescu
@@ -198,8 +201,12 @@ et al. 2005, "Shell Maps" (SIGGRAPH 2005), with the low mesh as the inner shell)
 
 ``shell_point(surf: Surface, x: vec3, max_dist: float) -> ShellPoint``
     Surface coordinates of world point x: face, barycentrics, uv, height d and normal n̂ with
-    x = P(b) + d·n̂(b) (the bake's height convention), from the closest point within max_dist
-    refined by projections along n̂; found = 0 (and d = max_dist) when no face is that close.
+    x = P(b) + d·n̂(b) (the bake's height convention), from the closest point within max_dist,
+    walking to the face x projects into along n̂; found = 0 (and d = max_dist) when no face is
+    that close.
+``shell_point_near(surf: Surface, x: vec3, max_dist: float, hint: int) -> ShellPoint``
+    The same from a face near x (the previous sample's): a walk over neighbouring faces, the
+    BVH only where the walk does not settle.
 ``mesh_search(surf: Surface, hf: HeightField, p: vec3, dir: vec3, ray_uvz: vec3, uv0: vec2,
   n: int, refine: int, n_binary: int) -> MeshHit``
     First crossing of p + t·dir with the displaced surface, sampled at the tangent-plane
@@ -211,11 +218,18 @@ et al. 2005, "Shell Maps" (SIGGRAPH 2005), with the low mesh as the inner shell)
 ``mesh_relief(surf: Surface, hf: HeightField, p: vec3, dir: vec3, ray_uvz: vec3, uv0: vec2,
   n_linear: int, n_binary: int) -> MeshHit``
     The searches of the same names on the mesh (`mesh_search` with their step counts).
+``smooth_offset(surf: Surface, f: int, p0: vec3, p1: vec3, p2: vec3, b: vec3, n: vec3) -> float``
+    Height φ(b) of the smooth base (Phong tessellation, Boubekeur & Alexa 2008, "Phong
+    Tessellation" (SIGGRAPH Asia 2008), shape factor ½) above face f at barycentrics b along n.
+``mesh_raycast_step_count(surf: Surface, hf: HeightField, ray_uvz: vec3, max_steps: int) -> int``
+    `raycast_step_count` for `mesh_search`'s march (the shell widened by the base's reach).
 ``ShellPoint`` (struct)
-    ``found``, ``face``, ``bary`` (b0, b1, b2), ``uv``, ``d`` (height, world units), ``normal``.
+    ``found``, ``face``, ``bary`` (b0, b1, b2), ``uv``, ``d`` (height over the face, world
+    units), ``normal``, ``offset`` (the base's height over the face there: the height over the
+    base is d − offset).
 ``MeshHit`` (struct)
-    Like ``HeightHit`` (``found``, ``uv``, ``z``, ``t``, ``steps``) plus the world ``point``
-    and the low ``face``, ``bary`` and ``normal`` under it.
+    Like ``HeightHit`` (``found``, ``uv``, ``z`` over the base, ``t``, ``steps``) plus the
+    world ``point`` and the low ``face``, ``bary``, ``normal`` and base ``offset`` under it.
 ``mesh_shadow(surf: Surface, hf: HeightField, start: vec3, to_light: vec3, light_uvz_z: float,
   hit_z: float, steps: int, softness: float, soft: int) -> float``
     Hard (soft = 0) or soft self-shadow along a world light ray, marched even where the light
@@ -260,7 +274,10 @@ Light Reflection for Computer Synthesized Pictures" (SIGGRAPH 1977).
 ``Surface`` (struct)
     A mesh for shading: ``mesh`` (``wp.Mesh.id``), per-corner (index 3·face + k) ``uvs``,
     ``normals`` (unit, world), ``tangents`` (MikkTSpace xyz + sign), per-face ``face_pu``,
-    ``face_pv`` (∂P/∂u, ∂P/∂v, world units per UV unit).
+    ``face_pv`` (∂P/∂u, ∂P/∂v, world units per UV unit) and ``neighbors`` (the face across the
+    edge opposite each corner, −1 on a boundary), ``smooth_base`` (1: the height fields given
+    with it are measured from the smooth base, `smooth_offset`) and ``base_reach`` (a bound on
+    |φ|). `warpbump.geometry.surface.DeviceSurface` fills it.
 
 Baking — `warpbump.kernels.bake`.
 
@@ -308,11 +325,14 @@ from .onmesh import (
     ShellPoint,
     Surface,
     mesh_pom,
+    mesh_raycast_step_count,
     mesh_relief,
     mesh_search,
     mesh_shadow,
     mesh_steep_parallax,
     shell_point,
+    shell_point_near,
+    smooth_offset,
 )
 from .sampling import (
     MipTexture,
@@ -358,6 +378,7 @@ __all__ = [
     "layer_count",
     "lod_from_footprint",
     "mesh_pom",
+    "mesh_raycast_step_count",
     "mesh_relief",
     "mesh_search",
     "mesh_shadow",
@@ -381,6 +402,8 @@ __all__ = [
     "shadow_soft",
     "shell_bounds",
     "shell_point",
+    "shell_point_near",
+    "smooth_offset",
     "steep_parallax_search",
     "surface_z",
     "tangent_to_world",

@@ -23,6 +23,7 @@ point query instead of a texture fetch.
 
 import warp as wp
 
+from .heightmodes import raycast_step_count
 from .uvz import (
     MIN_NORMAL_COMPONENT,
     SHADOW_BIAS,
@@ -44,6 +45,14 @@ SHELL_REFINEMENTS = wp.constant(2)
 SHADOW_MAX_THICKNESSES = wp.constant(16.0)
 # Samples farther than this many shell thicknesses from the low mesh count as above the surface.
 QUERY_THICKNESSES = wp.constant(4.0)
+# `shell_point_near` walks at most this many faces from its hint before asking the BVH.
+WALK_FACES = wp.constant(6)
+# A barycentric weight above −this counts as inside the face (float32 round-off on edges).
+WALK_TOLERANCE = wp.constant(1.0e-6)
+# Phong tessellation's shape factor (Boubekeur & Alexa 2008) for the smooth base: at ½ a sphere
+# sampled with its exact normals is reproduced to third order (a 12-ring UV sphere: 4e-4 off,
+# against 1.7e-2 for its flat faces and 8e-3 at ¾, the paper's choice for looks).
+SMOOTH_BASE_SHAPE = wp.constant(0.5)
 
 
 @wp.struct
@@ -56,6 +65,9 @@ class Surface:
     tangents: wp.array(dtype=wp.vec4)
     face_pu: wp.array(dtype=wp.vec3)  # ∂P/∂u per face, world units per UV unit
     face_pv: wp.array(dtype=wp.vec3)
+    neighbors: wp.array(dtype=wp.vec3i)  # per face: the face across the edge opposite corner k, or −1
+    smooth_base: int  # 1: the height field is measured from the smooth base (`smooth_offset`), 0: the faces
+    base_reach: float  # the largest |smooth_offset| over the mesh (0 without smooth_base), mesh units
 
 
 @wp.struct
@@ -70,6 +82,7 @@ class ShellPoint:
     uv: wp.vec2
     d: float
     normal: wp.vec3
+    offset: float  # the base's height above the face at b along normal: `smooth_offset`, or 0
 
 
 @wp.struct
@@ -85,12 +98,13 @@ class MeshHit:
     face: int  # the low face under the hit (-1: none), its barycentrics and interpolated normal
     bary: wp.vec3
     normal: wp.vec3
+    offset: float  # the base's height above that face there (z is measured from the base)
 
 
 @wp.func
-def _barycentric(p0: wp.vec3, p1: wp.vec3, p2: wp.vec3, x: wp.vec3) -> wp.vec3:
-    """Barycentrics (b0, b1, b2) of x projected on the triangle's plane, clamped to the triangle
-    (negative weights cut to 0, renormalised); the centroid for a degenerate triangle."""
+def _plane_barycentric(p0: wp.vec3, p1: wp.vec3, p2: wp.vec3, x: wp.vec3) -> wp.vec3:
+    """Barycentrics (b0, b1, b2) of x projected orthogonally on the triangle's plane, unclamped
+    (negative outside the triangle); the centroid for a degenerate triangle."""
     e1 = p1 - p0
     e2 = p2 - p0
     nf = wp.cross(e1, e2)
@@ -100,44 +114,109 @@ def _barycentric(p0: wp.vec3, p1: wp.vec3, p2: wp.vec3, x: wp.vec3) -> wp.vec3:
     r = x - p0
     b1 = wp.dot(wp.cross(r, e2), nf) / a2
     b2 = wp.dot(wp.cross(e1, r), nf) / a2
-    b = wp.vec3(wp.max(1.0 - b1 - b2, 0.0), wp.max(b1, 0.0), wp.max(b2, 0.0))
-    return b / (b[0] + b[1] + b[2])
+    return wp.vec3(1.0 - b1 - b2, b1, b2)
 
 
 @wp.func
-def shell_point(surf: Surface, x: wp.vec3, max_dist: float) -> ShellPoint:
-    """Surface coordinates of world point x (module docstring): the face of the closest point
-    within max_dist, then `SHELL_REFINEMENTS` projections of x along n̂(b) onto that face."""
-    sp = ShellPoint()
-    sp.found = 0
-    sp.face = -1
-    sp.bary = wp.vec3(0.0, 0.0, 0.0)
-    sp.uv = wp.vec2(0.0, 0.0)
-    sp.d = max_dist
-    sp.normal = wp.vec3(0.0, 0.0, 1.0)
-    q = wp.mesh_query_point_no_sign(surf.mesh, x, max_dist)
-    if not q.result:
-        return sp
-    f = q.face
+def _clamped(b: wp.vec3) -> wp.vec3:
+    """Barycentrics cut to the triangle: negative weights to 0, renormalised (for weights that
+    are at most round-off outside, and for picking n̂ during the refinements)."""
+    c = wp.vec3(wp.max(b[0], 0.0), wp.max(b[1], 0.0), wp.max(b[2], 0.0))
+    return c / (c[0] + c[1] + c[2])
+
+
+@wp.func
+def _nearest_in_triangle(p0: wp.vec3, p1: wp.vec3, p2: wp.vec3, b: wp.vec3) -> wp.vec3:
+    """Barycentrics of the point of the triangle nearest to the point of its plane with
+    (unclamped) barycentrics b: b itself inside, else the nearest point of the nearest edge."""
+    if b[0] >= 0.0 and b[1] >= 0.0 and b[2] >= 0.0:
+        return b
+    x = p0 * b[0] + p1 * b[1] + p2 * b[2]
+    best = wp.vec3(1.0, 0.0, 0.0)
+    best_d2 = float(-1.0)
+    for k in range(3):
+        a = p0
+        e = p1 - p0
+        if k == 1:
+            a = p1
+            e = p2 - p1
+        elif k == 2:
+            a = p2
+            e = p0 - p2
+        e2 = wp.dot(e, e)
+        s = float(0.0)
+        if e2 > 0.0:
+            s = wp.clamp(wp.dot(x - a, e) / e2, 0.0, 1.0)
+        d2 = wp.length_sq(a + e * s - x)
+        if best_d2 < 0.0 or d2 < best_d2:
+            best_d2 = d2
+            if k == 0:
+                best = wp.vec3(1.0 - s, s, 0.0)
+            elif k == 1:
+                best = wp.vec3(0.0, 1.0 - s, s)
+            else:
+                best = wp.vec3(s, 0.0, 1.0 - s)
+    return best
+
+
+@wp.func
+def _projected(
+    surf: Surface, f: int, p0: wp.vec3, p1: wp.vec3, p2: wp.vec3, x: wp.vec3, b_start: wp.vec3
+) -> wp.vec3:
+    """Barycentrics in face f (corners p0, p1, p2) of the point P(b) with x − P(b) ∥ n̂(b): from
+    b_start, `SHELL_REFINEMENTS` projections of x along the interpolated normal onto the face's
+    plane (each n̂ taken at the clamped weights; the result is unclamped)."""
     c = 3 * f
-    p0 = wp.mesh_eval_position(surf.mesh, f, 1.0, 0.0)
-    p1 = wp.mesh_eval_position(surf.mesh, f, 0.0, 1.0)
-    p2 = wp.mesh_eval_position(surf.mesh, f, 0.0, 0.0)
-    n0 = surf.normals[c]
-    n1 = surf.normals[c + 1]
-    n2 = surf.normals[c + 2]
     nf = wp.normalize(wp.cross(p1 - p0, p2 - p0))
-    b = wp.vec3(q.u, q.v, 1.0 - q.u - q.v)
+    b = b_start
     for _k in range(SHELL_REFINEMENTS):
-        n = wp.normalize(n0 * b[0] + n1 * b[1] + n2 * b[2])
+        bc = _clamped(b)
+        n = wp.normalize(surf.normals[c] * bc[0] + surf.normals[c + 1] * bc[1] + surf.normals[c + 2] * bc[2])
         den = wp.dot(n, nf)
         if wp.abs(den) < 1.0e-6:
             break
         # where the line x + s·n meets the face's plane
-        onplane = x - n * (wp.dot(x - p0, nf) / den)
-        b = _barycentric(p0, p1, p2, onplane)
-    n = wp.normalize(n0 * b[0] + n1 * b[1] + n2 * b[2])
+        b = _plane_barycentric(p0, p1, p2, x - n * (wp.dot(x - p0, nf) / den))
+    return b
+
+
+@wp.func
+def smooth_offset(
+    surf: Surface, f: int, p0: wp.vec3, p1: wp.vec3, p2: wp.vec3, b: wp.vec3, n: wp.vec3
+) -> float:
+    """Height φ(b) of the smooth base above face f (corners p0, p1, p2) at barycentrics b, along
+    the unit interpolated normal n: Phong tessellation (Boubekeur & Alexa 2008) with shape
+    factor α = `SMOOTH_BASE_SHAPE`, p* = P + α·Σ_k b_k·((P_k − P)·n_k)·n_k for P = P(b) and the
+    corner normals n_k, projected on n:
+
+        φ(b) = α · Σ_k b_k · ((P_k − P(b))·n_k) · (n_k·n)
+
+    0 at the corners and, with shared corner normals, equal on both sides of an edge; 0 on a
+    flat face whose corner normals are its normal. Heights measured from it have no slope jump
+    at the low edges of a smooth mesh (the flat faces' kink is in φ, evaluated exactly)."""
+    c = 3 * f
+    x = p0 * b[0] + p1 * b[1] + p2 * b[2]
+    n0 = surf.normals[c]
+    n1 = surf.normals[c + 1]
+    n2 = surf.normals[c + 2]
+    s = b[0] * wp.dot(p0 - x, n0) * wp.dot(n0, n)
+    s += b[1] * wp.dot(p1 - x, n1) * wp.dot(n1, n)
+    s += b[2] * wp.dot(p2 - x, n2) * wp.dot(n2, n)
+    return SMOOTH_BASE_SHAPE * s
+
+
+@wp.func
+def _shell_point_at(
+    surf: Surface, f: int, p0: wp.vec3, p1: wp.vec3, p2: wp.vec3, b: wp.vec3, x: wp.vec3
+) -> ShellPoint:
+    """The `ShellPoint` of x over face f (corners p0, p1, p2) at barycentrics b (inside it)."""
+    c = 3 * f
+    n = wp.normalize(surf.normals[c] * b[0] + surf.normals[c + 1] * b[1] + surf.normals[c + 2] * b[2])
     base = p0 * b[0] + p1 * b[1] + p2 * b[2]
+    sp = ShellPoint()
+    sp.offset = 0.0
+    if surf.smooth_base != 0:
+        sp.offset = smooth_offset(surf, f, p0, p1, p2, b, n)
     sp.found = 1
     sp.face = f
     sp.bary = b
@@ -148,9 +227,79 @@ def shell_point(surf: Surface, x: wp.vec3, max_dist: float) -> ShellPoint:
 
 
 @wp.func
-def query_distance(hf: HeightField) -> float:
-    """The closest-point radius of the marches: QUERY_THICKNESSES shell thicknesses (≥ 1e-6)."""
-    return wp.max(QUERY_THICKNESSES * hf.scale, 1.0e-6)
+def _walk(surf: Surface, x: wp.vec3, start: int) -> ShellPoint:
+    """From face `start`, walk to neighbouring faces (`Surface.neighbors`, across the edge whose
+    weight is most negative) until x projects along n̂ inside one, at most `WALK_FACES` faces.
+    found = 0 where it does not settle (a boundary, a fold, a walk too long)."""
+    sp = ShellPoint()
+    sp.found = 0
+    sp.face = -1
+    f = start
+    for _step in range(WALK_FACES):
+        p0 = wp.mesh_eval_position(surf.mesh, f, 1.0, 0.0)
+        p1 = wp.mesh_eval_position(surf.mesh, f, 0.0, 1.0)
+        p2 = wp.mesh_eval_position(surf.mesh, f, 0.0, 0.0)
+        b = _projected(surf, f, p0, p1, p2, x, _plane_barycentric(p0, p1, p2, x))
+        k = int(0)
+        if b[1] < b[k]:
+            k = 1
+        if b[2] < b[k]:
+            k = 2
+        if b[k] >= -WALK_TOLERANCE:
+            return _shell_point_at(surf, f, p0, p1, p2, _clamped(b), x)
+        f = surf.neighbors[f][k]
+        if f < 0:
+            return sp
+    return sp
+
+
+@wp.func
+def shell_point(surf: Surface, x: wp.vec3, max_dist: float) -> ShellPoint:
+    """Surface coordinates of world point x (module docstring): from the face of the closest
+    point within max_dist (Warp's BVH query), the face into which x projects along n̂ (`_walk`:
+    the closest face is not always it, near edges), with `SHELL_REFINEMENTS` projections there.
+    Where the walk does not settle (past a boundary of an open mesh, say), the point of the
+    closest face nearest to the projection."""
+    sp = ShellPoint()
+    sp.found = 0
+    sp.face = -1
+    sp.bary = wp.vec3(0.0, 0.0, 0.0)
+    sp.uv = wp.vec2(0.0, 0.0)
+    sp.d = max_dist
+    sp.normal = wp.vec3(0.0, 0.0, 1.0)
+    sp.offset = 0.0
+    q = wp.mesh_query_point_no_sign(surf.mesh, x, max_dist)
+    if not q.result:
+        return sp
+    f = q.face
+    walked = _walk(surf, x, f)
+    if walked.found != 0:
+        return walked
+    p0 = wp.mesh_eval_position(surf.mesh, f, 1.0, 0.0)
+    p1 = wp.mesh_eval_position(surf.mesh, f, 0.0, 1.0)
+    p2 = wp.mesh_eval_position(surf.mesh, f, 0.0, 0.0)
+    b = _projected(surf, f, p0, p1, p2, x, wp.vec3(q.u, q.v, 1.0 - q.u - q.v))
+    return _shell_point_at(surf, f, p0, p1, p2, _nearest_in_triangle(p0, p1, p2, b), x)
+
+
+@wp.func
+def shell_point_near(surf: Surface, x: wp.vec3, max_dist: float, hint: int) -> ShellPoint:
+    """`shell_point` for a sample near face `hint` (the previous sample's face, say): `_walk`
+    from there, and only where that does not settle within max_dist (or hint is −1) the BVH
+    query of `shell_point`. The samples of a march then cost a few dot products each instead of
+    a BVH query."""
+    if hint >= 0:
+        sp = _walk(surf, x, hint)
+        if sp.found != 0 and wp.abs(sp.d) <= max_dist:
+            return sp
+    return shell_point(surf, x, max_dist)
+
+
+@wp.func
+def query_distance(surf: Surface, hf: HeightField) -> float:
+    """The closest-point radius of the marches: QUERY_THICKNESSES shell thicknesses (≥ 1e-6),
+    plus how far the base the heights are measured from lies from the faces (`Surface.base_reach`)."""
+    return wp.max(QUERY_THICKNESSES * hf.scale, 1.0e-6) + surf.base_reach
 
 
 @wp.func
@@ -159,26 +308,28 @@ def height_above(hf: HeightField, sp: ShellPoint, linear: int) -> float:
     mesh, which counts as above)."""
     if sp.found == 0:
         return sp.d
-    return sp.d - surface_z(hf, sp.uv, linear)
+    return sp.d - sp.offset - surface_z(hf, sp.uv, linear)
 
 
 @wp.func
 def _hit(
-    surf: Surface, hf: HeightField, p: wp.vec3, dir: wp.vec3, t: float, found: int, steps: int
+    surf: Surface, hf: HeightField, p: wp.vec3, dir: wp.vec3, t: float, found: int, steps: int, hint: int
 ) -> MeshHit:
-    """The hit at ray parameter t: its surface coordinates (uv, z = d) and world point."""
+    """The hit at ray parameter t: its surface coordinates (uv, z = d) and world point (`hint`:
+    a face near it, for `shell_point_near`)."""
     x = p + dir * t
-    sp = shell_point(surf, x, query_distance(hf))
+    sp = shell_point_near(surf, x, query_distance(surf, hf), hint)
     hit = MeshHit()
     hit.found = found
     hit.t = t
     hit.point = x
     hit.steps = steps
     hit.uv = sp.uv
-    hit.z = sp.d
+    hit.z = sp.d - sp.offset
     hit.face = sp.face
     hit.bary = sp.bary
     hit.normal = sp.normal
+    hit.offset = sp.offset
     return hit
 
 
@@ -213,14 +364,18 @@ def mesh_search(
     hit.face = -1
     hit.bary = wp.vec3(0.0, 0.0, 0.0)
     hit.normal = wp.vec3(0.0, 0.0, 0.0)
+    hit.offset = 0.0
     if ray_uvz[2] > -MIN_NORMAL_COMPONENT:
         return hit
-    zb = shell_bounds(hf)
+    qd = query_distance(surf, hf)
+    # the shell lies about the base, which is `offset` above p's face there; along the ray the
+    # base bends away from p's tangent plane by up to its reach over the faces: march that too
+    start = shell_point(surf, p, qd)
+    zb = shell_bounds(hf) + wp.vec2(start.offset - surf.base_reach, start.offset + surf.base_reach)
     t0 = zb[1] / ray_uvz[2]
     t1 = zb[0] / ray_uvz[2]
     nn = wp.max(n, 1)
     dt = (t1 - t0) / float(nn)
-    qd = query_distance(hf)
     linear = int(1)
     t_lo = float(t0)
     d_lo = float(0.0)
@@ -228,11 +383,14 @@ def mesh_search(
     d_hi = float(0.0)
     index = int(-1)
     steps = int(0)
+    face = start.face  # the last sample's face: where the next one's walk starts
     for i in range(2 * nn + 1):
         t = t0 + float(i) * dt
         if i <= nn:
             t = march_t(t0, t1, dt, nn, i)
-        d = height_above(hf, shell_point(surf, p + dir * t, qd), linear)
+        sp = shell_point_near(surf, p + dir * t, qd, face)
+        face = sp.face
+        d = height_above(hf, sp, linear)
         steps += 1
         if d <= 0.0:
             index = i
@@ -259,12 +417,28 @@ def mesh_search(
             for _k in range(n_binary):
                 mid = 0.5 * (lo + hi)
                 steps += 1
-                if height_above(hf, shell_point(surf, p + dir * mid, qd), linear) <= 0.0:
+                sp = shell_point_near(surf, p + dir * mid, qd, face)
+                face = sp.face
+                if height_above(hf, sp, linear) <= 0.0:
                     hi = mid
                 else:
                     lo = mid
             t_hit = hi
-    return _hit(surf, hf, p, dir, t_hit, 1, steps)
+    return _hit(surf, hf, p, dir, t_hit, 1, steps, face)
+
+
+@wp.func
+def mesh_raycast_step_count(surf: Surface, hf: HeightField, ray_uvz: wp.vec3, max_steps: int) -> int:
+    """`heightmodes.raycast_step_count` for `mesh_search`'s march, which spans the shell widened
+    by the base's reach on either side: as many more steps, so each still advances at most
+    1/RAYCAST_STEPS_PER_TEXEL texel; capped to max_steps."""
+    n = raycast_step_count(hf, ray_uvz, max_steps)
+    zb = shell_bounds(hf)
+    thickness = zb[1] - zb[0]
+    if thickness <= 0.0:
+        return n
+    widened = float(n) * (thickness + 2.0 * surf.base_reach) / thickness
+    return wp.max(int(wp.min(wp.ceil(widened), float(max_steps))), 1)
 
 
 @wp.func
@@ -341,14 +515,17 @@ def mesh_shadow(
         reach = wp.min(reach, wp.max(zb[1] - hit_z, 0.0) / light_uvz_z)
     n = steps + 1
     dt = reach / float(n)
-    qd = query_distance(hf)
+    qd = query_distance(surf, hf)
     bias = SHADOW_BIAS * hf.scale
     worst = float(0.0)
+    face = int(-1)
     for i in range(1, steps + 1):
-        sp = shell_point(surf, start + to_light * (float(i) * dt), qd)
-        if sp.found == 0 or sp.d >= zb[1]:
+        sp = shell_point_near(surf, start + to_light * (float(i) * dt), qd, face)
+        face = sp.face
+        z = sp.d - sp.offset  # the sample's height above the base
+        if sp.found == 0 or z >= zb[1]:
             break  # left the shell
-        above = surface_z(hf, sp.uv, 1) - sp.d
+        above = surface_z(hf, sp.uv, 1) - z
         if soft == 0:
             if above > bias:
                 return 0.0
@@ -357,3 +534,29 @@ def mesh_shadow(
     if soft == 0:
         return 1.0
     return 1.0 - wp.clamp(worst * softness, 0.0, 1.0)
+
+
+@wp.kernel
+def smooth_offset_kernel(
+    surf: Surface,
+    faces: wp.array(dtype=wp.int32),
+    barys: wp.array(dtype=wp.vec2),
+    out: wp.array(dtype=float),
+):
+    """dim = N: `smooth_offset` at N surface points given as a face and barycentrics (b0, b1);
+    0 where the face is −1."""
+    i = wp.tid()
+    f = faces[i]
+    if f < 0:
+        out[i] = 0.0
+        return
+    b = barys[i]
+    bary = wp.vec3(b[0], b[1], 1.0 - b[0] - b[1])
+    c = 3 * f
+    n = wp.normalize(
+        surf.normals[c] * bary[0] + surf.normals[c + 1] * bary[1] + surf.normals[c + 2] * bary[2]
+    )
+    p0 = wp.mesh_eval_position(surf.mesh, f, 1.0, 0.0)
+    p1 = wp.mesh_eval_position(surf.mesh, f, 0.0, 1.0)
+    p2 = wp.mesh_eval_position(surf.mesh, f, 0.0, 0.0)
+    out[i] = smooth_offset(surf, f, p0, p1, p2, bary, n)

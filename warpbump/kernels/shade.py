@@ -20,14 +20,22 @@ from .heightmodes import (
     parallax_uv,
     pom_search,
     raycast_search,
-    raycast_step_count,
     relief_search,
     steep_parallax_search,
 )
-from .onmesh import MeshHit, Surface, mesh_pom, mesh_relief, mesh_search, mesh_shadow, mesh_steep_parallax
+from .onmesh import (
+    MeshHit,
+    Surface,
+    mesh_pom,
+    mesh_raycast_step_count,
+    mesh_relief,
+    mesh_search,
+    mesh_shadow,
+    mesh_steep_parallax,
+)
 from .sampling import MipTexture, lod_from_footprint, sample_trilinear, toksvig_exponent
 from .shadows import horizon_visibility, shadow_hard, shadow_soft
-from .uvz import HeightField, HeightHit, surface_z, world_to_uvz
+from .uvz import HeightField, HeightHit, shell_bounds, surface_z, world_to_uvz
 
 wp.set_module_options({"enable_backward": False})
 
@@ -55,6 +63,8 @@ class ShadeParams:
     linear_heights: int  # displacement_raycast: 1 piecewise-linear, 0 piecewise-constant
     shadows: int  # a ShadowKind, for the height-field modes
     base: int  # a SearchBaseId: what the searches and their shadows march over
+    macro_shadows: int  # 1: a shadow ray against the low mesh from above the shell (`macro_visibility`)
+    macro_offset: float  # how far above the shell top that ray starts, mesh units
     shadow_steps: int
     softness: float
     horizon_soft: float  # radians; 0 = hard horizon shadows
@@ -100,6 +110,30 @@ def light_direction(light: Light, p: wp.vec3) -> wp.vec3:
 def uvz_to_world(pu: wp.vec3, pv: wp.vec3, n: wp.vec3, d: wp.vec3) -> wp.vec3:
     """Inverse of `heightmodes.world_to_uvz`: (u, v, z) components back to a world vector."""
     return pu * d[0] + pv * d[1] + n * d[2]
+
+
+@wp.func
+def macro_visibility(
+    surf: Surface,
+    hf: HeightField,
+    base_point: wp.vec3,
+    normal: wp.vec3,
+    to_light: wp.vec3,
+    light: Light,
+    offset: float,
+) -> float:
+    """Shadows of the low mesh on itself: 0 where the ray towards the light from above the shell
+    (base_point + normal·(z_top + offset), base_point on the low mesh under the shaded point)
+    meets the low mesh before the light, else 1. Starting above every displaced point, the ray
+    cannot hit the face it starts on or the relief's own bumps (the height-field shadows' job),
+    and on a convex base it clears the terminator by as much as the relief does."""
+    origin = base_point + normal * (wp.max(shell_bounds(hf)[1], 0.0) + offset)
+    max_t = float(1.0e30)
+    if light.kind == 1:
+        max_t = wp.length(light.vector - origin)
+    if wp.mesh_query_ray_anyhit(surf.mesh, origin, to_light, max_t):
+        return 0.0
+    return 1.0
 
 
 @wp.struct
@@ -169,6 +203,7 @@ def shade_kernel(
     surf: Surface,
     params: ShadeParams,
     hf: HeightField,
+    hf_base: HeightField,
     normal_map: MipTexture,
     object_normal_map: MipTexture,
     albedo_map: MipTexture,
@@ -181,7 +216,11 @@ def shade_kernel(
     uv_out: wp.array2d(dtype=wp.vec2),
     shadow_out: wp.array2d(dtype=float),
 ):
-    """One thread per pixel (dim = (H, W)): every sub-sample's colour and AOVs, averaged.
+    """One thread per pixel (dim = (H, W)): every sub-sample's colour and AOVs, averaged. `hf`: the
+    height field over the faces (the bake's convention; the tangent-plane modes read it);
+    `hf_base`: the same surface over the base `surf` measures from (its smooth base with
+    ``surf.smooth_base``, else `hf` again), read by the searches and shadows on the mesh and by
+    ``bump`` on the mesh base.
     AOVs: depth = distance along the camera ray from its origin (the eye; for orthographic
     cameras the film point) to the shaded point (inf on background), world-space
     shading normal, UV after the mode's offset, light visibility of the first light."""
@@ -236,6 +275,8 @@ def shade_kernel(
         normal = n_smooth
         use_normal_map = int(1)
         shadow_kind = int(0)  # 0 none, 1 horizon map, 2 height-field march, 3 … on the mesh
+        shaded_face = f  # the low face under the shaded point (a search on the mesh may move it)
+        base_point = p  # … and the point of the base under it
         linear = int(1)  # height reconstruction of the search and its shadows: bilinear …
         hit_z = float(0.0)
         hit_normal = n_smooth  # the base normal under the shaded point (the mesh base moves it)
@@ -259,16 +300,24 @@ def shade_kernel(
         elif mode == ShadingModeId.BUMP:
             use_normal_map = 0
             # central differences of the height field one texel either side, in world units
-            du = 1.0 / float(hf.height.shape[1])
-            dv = 1.0 / float(hf.height.shape[0])
-            dzu = (surface_z(hf, uv + wp.vec2(du, 0.0), 1) - surface_z(hf, uv - wp.vec2(du, 0.0), 1)) / (
-                2.0 * du
-            )
-            dzv = (surface_z(hf, uv + wp.vec2(0.0, dv), 1) - surface_z(hf, uv - wp.vec2(0.0, dv), 1)) / (
-                2.0 * dv
-            )
+            bump_hf = hf
+            tu = pu
+            tv = pv
+            if params.base == SearchBaseId.MESH:
+                # heights over the smooth base, whose tangent plane is n̂'s: no crease at low edges
+                bump_hf = hf_base
+                tu = pu - n_smooth * wp.dot(pu, n_smooth)
+                tv = pv - n_smooth * wp.dot(pv, n_smooth)
+            du = 1.0 / float(bump_hf.height.shape[1])
+            dv = 1.0 / float(bump_hf.height.shape[0])
+            dzu = (
+                surface_z(bump_hf, uv + wp.vec2(du, 0.0), 1) - surface_z(bump_hf, uv - wp.vec2(du, 0.0), 1)
+            ) / (2.0 * du)
+            dzv = (
+                surface_z(bump_hf, uv + wp.vec2(0.0, dv), 1) - surface_z(bump_hf, uv - wp.vec2(0.0, dv), 1)
+            ) / (2.0 * dv)
             # surface Pb(u, v) + z(u, v)·N: its normal is ∝ (Pu + z_u N) × (Pv + z_v N)
-            bumped = wp.cross(pu + n_smooth * dzu, pv + n_smooth * dzv)
+            bumped = wp.cross(tu + n_smooth * dzu, tv + n_smooth * dzv)
             if wp.dot(bumped, n_smooth) < 0.0:
                 bumped = -bumped
             normal = wp.normalize(bumped)
@@ -291,24 +340,33 @@ def shade_kernel(
                 mh = MeshHit()
                 if mode == ShadingModeId.STEEP_PARALLAX:
                     mh = mesh_steep_parallax(
-                        surf, hf, p, ray.direction, dir_uvz, uv0, params.steps_min, params.steps_max
+                        surf, hf_base, p, ray.direction, dir_uvz, uv0, params.steps_min, params.steps_max
                     )
                 elif mode == ShadingModeId.POM:
                     mh = mesh_pom(
-                        surf, hf, p, ray.direction, dir_uvz, uv0, params.steps_min, params.steps_max
+                        surf, hf_base, p, ray.direction, dir_uvz, uv0, params.steps_min, params.steps_max
                     )
                 elif mode == ShadingModeId.RELIEF:
                     mh = mesh_relief(
-                        surf, hf, p, ray.direction, dir_uvz, uv0, params.relief_linear, params.relief_binary
+                        surf,
+                        hf_base,
+                        p,
+                        ray.direction,
+                        dir_uvz,
+                        uv0,
+                        params.relief_linear,
+                        params.relief_binary,
                     )
                 else:  # DISPLACEMENT_RAYCAST: bilinear heights, its step matched to the texels
-                    n_cast = raycast_step_count(hf, dir_uvz, params.raycast_max_steps)
-                    mh = mesh_search(surf, hf, p, ray.direction, dir_uvz, uv0, n_cast, 1, 0)
+                    n_cast = mesh_raycast_step_count(surf, hf_base, dir_uvz, params.raycast_max_steps)
+                    mh = mesh_search(surf, hf_base, p, ray.direction, dir_uvz, uv0, n_cast, 1, 0)
                 if mh.found != 0 and mh.face >= 0:
                     uv = mh.uv
                     # the shadow ray starts on the height field (see the plane branch below)
-                    hit_z = wp.max(mh.z, surface_z(hf, uv, 1))
+                    hit_z = wp.max(mh.z, surface_z(hf_base, uv, 1))
                     hit_normal = mh.normal
+                    shaded_face = mh.face
+                    base_point = mh.point - mh.normal * (mh.z + mh.offset)
                     point = mh.point + mh.normal * (hit_z - mh.z)
                     # the hit may lie in another face or chart: decode its normals in its frame
                     hc = 3 * mh.face
@@ -345,8 +403,15 @@ def shade_kernel(
                 else:
                     hit_z = hit.z  # exact on a column top or wall; the wall's uv sits on a texel edge
                 point = p + uvz_to_world(pu, pv, n_smooth, dir_uvz * hit.t)
+                base_point = point - n_smooth * hit.z
                 if params.shadows != ShadowKind.NONE:
                     shadow_kind = 2
+        if (
+            params.shadows == ShadowKind.HORIZON
+            and mode != ShadingModeId.FLAT
+            and mode != ShadingModeId.SMOOTH
+        ):
+            shadow_kind = 1  # the horizon map at the uv the mode shades
         nt = wp.vec4(0.0, 0.0, 1.0, 0.0)
         if use_normal_map != 0:
             nt = sample_trilinear(normal_map, uv, lod)
@@ -372,7 +437,7 @@ def shade_kernel(
             if shadow_kind == 3:  # on the mesh: marched even past the base's terminator
                 vis = mesh_shadow(
                     surf,
-                    hf,
+                    hf_base,
                     point,
                     to_light,
                     wp.dot(hit_normal, to_light),
@@ -381,17 +446,27 @@ def shade_kernel(
                     params.softness,
                     int(params.shadows == ShadowKind.SOFT),
                 )
+            elif shadow_kind == 1 and params.base == SearchBaseId.MESH:
+                # signed horizons about the base normal under the shaded point: a light below
+                # the tangent plane is compared like any other (a convex base lets it through)
+                lv = world_to_uvz(surf.face_pu[shaded_face], surf.face_pv[shaded_face], hit_normal, to_light)
+                lv[2] = wp.dot(hit_normal, to_light)
+                vis = horizon_visibility(horizon, uv, lv, hf.wrap, params.horizon_soft, 1)
             elif wp.dot(n_smooth, to_light) <= 0.0:
                 vis = 0.0  # the light is below the base surface
             elif shadow_kind == 1:
                 lv = world_to_uvz(pu, pv, n_smooth, to_light)
-                vis = horizon_visibility(horizon, uv, lv, hf.wrap, params.horizon_soft)
+                vis = horizon_visibility(horizon, uv, lv, hf.wrap, params.horizon_soft, 0)
             elif shadow_kind == 2:
                 lv = world_to_uvz(pu, pv, n_smooth, to_light)
                 if params.shadows == ShadowKind.HARD:
                     vis = shadow_hard(hf, uv, hit_z, lv, params.shadow_steps, linear)
                 else:
                     vis = shadow_soft(hf, uv, hit_z, lv, params.shadow_steps, params.softness, linear)
+            if params.macro_shadows != 0 and vis > 0.0:
+                vis *= macro_visibility(
+                    surf, hf, base_point, hit_normal, to_light, light, params.macro_offset
+                )
             if k == 0:
                 first_vis = vis
             color += blinn_phong(normal, to_eye, to_light, vis, light.color, albedo, specular, shininess)

@@ -117,18 +117,26 @@ def horizon_angle(horizon: wp.array3d(dtype=float), uv: wp.vec2, light: wp.vec3,
 
 @wp.func
 def horizon_visibility(
-    horizon: wp.array3d(dtype=float), uv: wp.vec2, light: wp.vec3, hf_wrap: int, soft_width: float
+    horizon: wp.array3d(dtype=float),
+    uv: wp.vec2,
+    light: wp.vec3,
+    hf_wrap: int,
+    soft_width: float,
+    signed_map: int,
 ) -> float:
     """Horizon-map shadow ∈ [0, 1] (Max 1988; Sloan & Cohen 2000). The light elevation is
     θ_L = asin(light.z) (light = unit world vector in uvz). soft_width ≤ 0: 1 if θ_L > H(φ_L)
-    else 0; soft_width = w > 0: smoothstep from H − w to H + w (radians). A light at or below the
-    horizon (light.z ≤ 1e-8) gives 0 in both modes.
+    else 0; soft_width = w > 0: smoothstep from H − w to H + w (radians). With signed_map = 0 a light
+    at or below the tangent plane (light.z ≤ 1e-8) gives 0 in both modes; with signed_map = 1 it is
+    compared with the horizon like any other (the signed horizons of
+    `warpbump.baking.horizon.mesh_horizon_map`, where a convex base lets such a light through).
 
     The map must come from `warpbump.baking.horizon.horizon_map(scale·h, texel_size_world)` with
-    square world texels (|Pu|/W = |Pv|/H), so its angles are world elevations like θ_L."""
-    if light[2] <= MIN_NORMAL_COMPONENT:
+    square world texels (|Pu|/W = |Pv|/H), or from `mesh_horizon_map`, so its angles are world
+    elevations like θ_L."""
+    if signed_map == 0 and light[2] <= MIN_NORMAL_COMPONENT:
         return 0.0
-    theta = wp.asin(wp.min(light[2], 1.0))
+    theta = wp.asin(wp.clamp(light[2], -1.0, 1.0))
     h = horizon_angle(horizon, uv, light, hf_wrap)
     if soft_width <= 0.0:
         if theta > h:

@@ -16,6 +16,7 @@ the `normal` mode does, instead of shading with the micro-mesh's own vertex norm
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 
 import numpy as np
 
@@ -148,8 +149,14 @@ def displaced_micro_mesh_on_base(
     subdivision: int = 1,
     wrap: bool = True,
     device: str | None = None,
+    base_offset: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
 ) -> tuple[Mesh, np.ndarray]:
     """`displaced_micro_mesh`, and where each of its corners lies on `base` before displacement.
+
+    `base_offset(faces, barycentrics)` → heights: where given, `height` is measured from another
+    surface than `base`'s faces (its smooth base, `warpbump.baking.smooth_base.base_offsets`),
+    whose height above a face at those barycentrics this returns; each micro vertex then also
+    moves by it.
 
     Returns:
         (micro-mesh, barycentrics): the micro-mesh as `displaced_micro_mesh` makes it, and
@@ -160,8 +167,13 @@ def displaced_micro_mesh_on_base(
         micro-mesh's barycentrics of a hit applied to them give the hit's base point.
     """
     dense = _tessellation(base, height, subdivision)
-    micro = _displaced(dense, height, scale, mid_level, wrap, device, base.name)
-    return micro, base_barycentrics(base, dense)
+    bary = base_barycentrics(base, dense)
+    extra = None
+    if base_offset is not None:
+        faces = np.broadcast_to(dense.face_polygons[:, None], dense.faces.shape)
+        extra = base_offset(faces, bary)
+    micro = _displaced(dense, height, scale, mid_level, wrap, device, base.name, extra)
+    return micro, bary
 
 
 def base_barycentrics(base: Mesh, tessellation: Mesh) -> np.ndarray:
@@ -241,7 +253,7 @@ def _tessellation(base: Mesh, height: np.ndarray, subdivision: int) -> Mesh:
     return tessellate(smooth, texel_density=(cols * subdivision, rows * subdivision), max_levels=24)
 
 
-def _displaced(dense: Mesh, height, scale, mid_level, wrap, device, name) -> Mesh:
+def _displaced(dense: Mesh, height, scale, mid_level, wrap, device, name, extra=None) -> Mesh:
     result = displace(
         dense,
         np.asarray(height, dtype=np.float64).astype(np.float32),
@@ -250,6 +262,7 @@ def _displaced(dense: Mesh, height, scale, mid_level, wrap, device, name) -> Mes
         wrap=wrap,
         keep_hard_edges=False,
         directions=dense.corner_normals,
+        extra=extra,
         device=device,
     )
     micro = result.mesh

@@ -21,13 +21,13 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
+from ..baking.smooth_base import base_offsets, over_smooth_base
 from ..config import Camera, Light, ShadeConfig
 from ..encoding import unit_or_flat
 from ..geometry.mesh import Mesh
-from ..geometry.tangents import compute_tangents
+from ..geometry.surface import DeviceSurface, surface_derivatives  # noqa: F401 (re-exported)
 from ..geometry.tessellate import DEFAULT_MAX_FACES
 from ..kernels import camera as camera_kernels
-from ..kernels import onmesh
 from ..kernels import shade as shade_kernels
 from ..kernels.uvz import HeightField
 from ..runtime.device import resolve_device
@@ -225,23 +225,12 @@ class Renderer:
         self.maps = _check_maps(maps)
         self.micro_subdivision = micro_subdivision
         dev = self.device
-        uv = mesh.require_uvs()
-        tangents = compute_tangents(mesh)
-        self._points = wp.array(mesh.positions.astype(np.float32), dtype=wp.vec3, device=dev)
-        self._indices = wp.array(mesh.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev)
-        self._bvh = wp.Mesh(points=self._points, indices=self._indices)
-        pu, pv = surface_derivatives(mesh)
-        s = onmesh.Surface()
-        s.mesh = self._bvh.id
-        s.uvs = wp.array(uv.reshape(-1, 2).astype(np.float32), dtype=wp.vec2, device=dev)
-        s.normals = wp.array(
-            mesh.shading_normals().reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=dev
-        )
-        s.tangents = wp.array(tangents.reshape(-1, 4), dtype=wp.vec4, device=dev)
-        s.face_pu = wp.array(pu.astype(np.float32), dtype=wp.vec3, device=dev)
-        s.face_pv = wp.array(pv.astype(np.float32), dtype=wp.vec3, device=dev)
-        self._surface = s
         h = self.maps.height
+        # the texels' base points; heights over the smooth base where each texel has one face
+        faces, barys, smooth = _smooth_base_texels(mesh, h.shape, dev)
+        # the low mesh's BVH and frames (`kernels.onmesh.Surface`)
+        self._low = DeviceSurface(mesh, dev, smooth_base=smooth)
+        self._surface = self._low.struct
         flat = np.zeros((*h.shape, 3), np.float32)
         flat[..., 2] = 1.0
         self._normal_tex = build_mip_texture(
@@ -258,15 +247,20 @@ class Renderer:
         )
         albedo = self.maps.albedo if self.maps.albedo is not None else np.ones((1, 1, 3), np.float32)
         self._albedo_tex = build_mip_texture(albedo, wrap=self.maps.wrap, device=dev)
-        self._height = wp.array(np.ascontiguousarray(h, dtype=np.float32), dtype=float, device=dev)
-        hf = HeightField()
-        hf.height = self._height
-        hf.scale = float(self.maps.scale)
-        hf.mid_level = float(self.maps.mid_level)
-        hf.wrap = int(self.maps.wrap)
-        # the ray cast's and the shadows' empty-space skipping (same results, far fewer samples)
-        self._max_mip = build_max_mip(self._height, wrap=self.maps.wrap, device=dev)
-        self._hf = self._max_mip.attach(hf)
+        self._hf, self._hf_arrays = _height_field(
+            h, self.maps.scale, self.maps.mid_level, self.maps.wrap, dev
+        )
+        self._hf_base, self._hf_base_arrays = self._hf, self._hf_arrays
+        self.smooth_base = smooth
+        if smooth:
+            signed = np.float32(self.maps.scale) * (h.astype(np.float32) - np.float32(self.maps.mid_level))
+            over = over_smooth_base(self._low, faces, barys, signed)
+            lo, hi = float(over.min()), float(over.max())
+            span = hi - lo
+            h01 = (over - lo) / span if span > 0 else np.zeros_like(over)
+            mid = -lo / span if span > 0 else 0.0
+            self._hf_base, self._hf_base_arrays = _height_field(h01, span, mid, self.maps.wrap, dev)
+            self._base_height = (h01, span, mid)
         horizon = self.maps.horizon if self.maps.horizon is not None else np.zeros((*h.shape, 1), np.float32)
         self._horizon = wp.array(np.ascontiguousarray(horizon, dtype=np.float32), dtype=float, device=dev)
         self._micro = None
@@ -277,11 +271,15 @@ class Renderer:
         for name in MODES[mode].reads:
             if name != MapName.NORMAL_TANGENT and getattr(self.maps, name.value) is None:
                 raise InputError(f"{mode.value} mode needs {_MAP_SOURCES[name]}")
+        if Shadows(config.shadows) == Shadows.HORIZON and self.maps.horizon is None:
+            raise InputError(f"horizon shadows need {_MAP_SOURCES[MapName.HORIZON]}")
         if not lights:
             raise InputError("at least one light is needed")
         dev = self.device
         cam = camera_params(camera)
         params = shade_params(config, camera.samples, mode, self.maps.albedo is not None)
+        # macro shadow rays start this far above the shell: the float32 self-intersection guard
+        params.macro_offset = float(1e-5 * max(self.mesh.diagonal(), 1e-12))
         light_arr = wp.array([light_struct(light) for light in lights], dtype=shade_kernels.Light, device=dev)
         shape = (camera.height, camera.width)
         out = [wp.empty(shape, dtype=t, device=dev) for t in (wp.vec3, float, wp.vec3, wp.vec2, float)]
@@ -309,6 +307,7 @@ class Renderer:
                     self._surface,
                     params,
                     self._hf,
+                    self._hf_base,
                     self._normal_tex.struct,
                     self._object_tex.struct,
                     self._albedo_tex.struct,
@@ -357,7 +356,7 @@ class Renderer:
         face and barycentrics on the low mesh, and ``normals`` is empty — else ``"micro_mesh"``,
         ``normals`` the micro-mesh's corner normals and ``frames`` the default struct."""
         if self._micro is None:
-            from .ground_truth import displaced_micro_mesh, displaced_micro_mesh_on_base, fitting_subdivision
+            from .ground_truth import displaced_micro_mesh_on_base, fitting_subdivision
 
             dev = self.device
             subdivision = fitting_subdivision(
@@ -365,6 +364,9 @@ class Renderer:
             )
             args = (self.mesh, self.maps.height, self.maps.scale, self.maps.mid_level)
             kwargs = {"subdivision": subdivision, "wrap": self.maps.wrap, "device": dev}
+            if self.smooth_base:  # the same surface, over the smooth base: no ridge at low edges
+                args = (self.mesh, *self._base_height)
+                kwargs["base_offset"] = lambda faces, bary: base_offsets(self._low, faces, bary)
             # With a normal map the ground truth decodes it in the low mesh's frames, as the
             # `normal` mode does: each micro corner's base point (low face, barycentrics) is all it
             # needs, and the micro-mesh's own normals are not uploaded.
@@ -382,7 +384,7 @@ class Renderer:
                 frames.normal_map = self._normal_tex.struct
                 normals = wp.empty(0, dtype=wp.vec3, device=dev)
             else:
-                m = displaced_micro_mesh(*args, **kwargs)
+                m, _ = displaced_micro_mesh_on_base(*args, **kwargs)
                 normals = wp.array(
                     m.corner_normals.reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=dev
                 )
@@ -411,21 +413,33 @@ def shade(mesh: Mesh, maps: SurfaceMaps, camera: Camera, lights, config: ShadeCo
     return renderer.render(camera, list(lights), config)
 
 
-def surface_derivatives(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
-    """Per-face ∂P/∂u and ∂P/∂v (F, 3), world units per UV unit, from positions and UVs.
-    Faces with zero UV area get the MikkTSpace-like fallback of zero derivatives."""
-    p = mesh.corner_positions()
+def _height_field(
+    h01: np.ndarray, scale: float, mid_level: float, wrap: bool, dev
+) -> tuple[HeightField, tuple]:
+    """The device `HeightField` of heights h01 ∈ [0, 1] (displacement scale·(h − mid_level)) with
+    its maximum mip-map attached, and the arrays it points at (keep them alive with it)."""
+    height = wp.array(np.ascontiguousarray(h01, dtype=np.float32), dtype=float, device=dev)
+    hf = HeightField()
+    hf.height = height
+    hf.scale = float(scale)
+    hf.mid_level = float(mid_level)
+    hf.wrap = int(wrap)
+    # the ray cast's and the shadows' empty-space skipping (same results, far fewer samples)
+    max_mip = build_max_mip(height, wrap=wrap, device=dev)
+    return max_mip.attach(hf), (height, max_mip)
+
+
+def _smooth_base_texels(mesh: Mesh, shape: tuple[int, int], dev) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The base points of a (H, W) map's texel centres on `mesh` (face, −1 outside every chart;
+    barycentrics (b0, b1)) and whether heights over the smooth base are well defined there: each
+    texel on one face only, so no UV overlaps (stacked or mirrored charts) and no tiling past
+    the unit square."""
+    from ..geometry.atlas import rasterize_texels
+
+    texels = rasterize_texels(mesh, shape[1], shape[0], device=dev.alias)
     uv = mesh.require_uvs()
-    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
-    d1, d2 = uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]
-    det = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
-    safe = np.where(np.abs(det) > 1e-20, det, 1.0)
-    pu = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) / safe[:, None]
-    pv = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) / safe[:, None]
-    bad = np.abs(det) <= 1e-20
-    pu[bad] = 0.0
-    pv[bad] = 0.0
-    return pu, pv
+    inside = bool(len(uv)) and float(uv.min()) >= -1e-6 and float(uv.max()) <= 1.0 + 1e-6
+    return texels.face[:, :, 0], texels.bary[:, :, 0], inside and not texels.overlap.max() > 0
 
 
 def _check_maps(maps: SurfaceMaps) -> SurfaceMaps:
@@ -477,6 +491,8 @@ def shade_params(
     p.linear_heights = int(config.interpolation == Interpolation.LINEAR)
     p.shadows = kernel_id(ShadowKind, Shadows(shadows))
     p.base = kernel_id(SearchBaseId, SearchBase(config.base))
+    p.macro_shadows = int(config.macro_shadows)
+    p.macro_offset = 0.0  # set by `Renderer.render`, which knows the mesh's size
     p.shadow_steps = int(config.shadow_steps)
     p.softness = float(config.softness)
     p.horizon_soft = float(config.horizon_soft)
