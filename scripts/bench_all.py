@@ -551,16 +551,26 @@ def bench_shade(dev, sizes, report: Report, peak: PeakMemory, repeat: int) -> No
 
     width, height = sizes["shade_size"]
     renderer, camera, lights = brick_scene(width, height, sizes["shade_height_map"], dev)
-    for mode in ShadingMode:
-        if mode == ShadingMode.NORMAL_OBJECT:
-            continue  # needs an object-space map; the same kernel path as "normal"
-        config = ShadeConfig(mode=mode)
+    searches = (
+        ShadingMode.STEEP_PARALLAX,
+        ShadingMode.POM,
+        ShadingMode.RELIEF,
+        ShadingMode.DISPLACEMENT_RAYCAST,
+    )
+    runs = [(mode, {}) for mode in ShadingMode if mode != ShadingMode.NORMAL_OBJECT]
+    # (normal_object is the same kernel path as normal.) Beside the defaults: the searches on the
+    # tangent plane (the same pictures on this flat scene) and normal mapping without macro shadows
+    runs += [(mode, {"base": "plane"}) for mode in searches]
+    runs.append((ShadingMode.NORMAL, {"macro_shadows": False}))
+    for mode, options in runs:
+        config = ShadeConfig(mode=mode, **options)
         first = renderer.render(camera, lights, config)  # compile, build the micro-mesh, warm up
         peak.reset()
         best = min(renderer.render(camera, lights, config).info["seconds"] for _ in range(max(repeat, 5)))
         report.emit(
             section="shade",
             mode=mode.value,
+            options=",".join(f"{k}={v}" for k, v in options.items()) or "default",
             pixels=f"{width}x{height}",
             ms_per_frame=round(1000 * best, 3),
             mpixels_per_s=round(width * height / best / 1e6, 1),
@@ -695,6 +705,7 @@ def write_markdown(rows: list[dict], common: dict, path: str, command: str) -> N
         "Shade",
         [
             ("mode", lambda r: r["mode"]),
+            ("settings", lambda r: r.get("options", "default")),
             ("ms/frame", lambda r: r["ms_per_frame"]),
             ("Mpixels/s", lambda r: r["mpixels_per_s"]),
             ("peak MiB", lambda r: r["peak_mib"]),
