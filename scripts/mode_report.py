@@ -118,7 +118,7 @@ def bumpy_sphere_pair(res: int):
         resolution=res,
     )
     maps = (*wb.BakeConfig().maps, "horizon")
-    config = wb.BakeConfig(size=res, samples=2, front=0.11, rear=0.11, maps=maps, horizon_directions=16)
+    config = wb.BakeConfig(size=res, samples=2, front=0.11, rear=0.11, maps=maps, horizon_directions=32)
     return high, low, wb.bake(high, low, config)
 
 
@@ -132,7 +132,7 @@ def sphere_report(args, width: int, height: int, report: dict, md: list[str]) ->
         "",
         f"Each high mesh is baked at {res}² × 2×2 onto its low mesh and every mode is compared with "
         "a render of the high mesh (`shading.reference`); searches with hard shadows on the `mesh` "
-        "base (default) and the `plane` base (the textbook methods), the horizon map (16 "
+        "base (default) and the `plane` base (the textbook methods), the horizon map (32 "
         "directions, measured on the mesh) read with signed angles (mesh) or as the textbook does "
         "(plane: dark below the tangent plane), and at POM's hit (`--shadows horizon`); macro "
         "shadows on (the default). False shadows/lights leave out the reference's own terminator "
@@ -243,7 +243,7 @@ def heightfield_plane_pair(res: int):
     high = Mesh(pos, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)]), name="height_field")
     low = procedural.plane(2.0, 1)
     maps = (*wb.BakeConfig().maps, "horizon")
-    config = wb.BakeConfig(size=res, samples=2, front=0.12, rear=0.12, maps=maps, horizon_directions=16)
+    config = wb.BakeConfig(size=res, samples=2, front=0.12, rear=0.12, maps=maps, horizon_directions=32)
     return high, low, wb.bake(high, low, config)
 
 
