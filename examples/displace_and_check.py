@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None):
         f"{report.n_intersecting_faces} intersecting faces in {len(report.pairs)} pairs, "
         f"{result.flipped_faces} flipped, "
         f"{int(result.predicted.sum())} predicted to fold; safe up to "
-        f"{result.prediction.largest_safe_scale * args.scale:+.3g}"
+        f"{result.prediction.largest_safe_strength * args.scale:+.3g}"
     )
     if args.screenshot is not None or not args.headless:
         from warpbump.viz.intersections import can_show_windows, show_diagnostics

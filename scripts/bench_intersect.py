@@ -185,8 +185,8 @@ def main() -> None:
                 "stage": "predict_folds",
                 "triangles": n,
                 "seconds": time.perf_counter() - t0,
-                "largest_safe_scale": prediction.largest_safe_scale
-                if np.isfinite(prediction.largest_safe_scale)
+                "largest_safe_strength": prediction.largest_safe_strength
+                if np.isfinite(prediction.largest_safe_strength)
                 else None,
                 "predicted_fold_faces": int(prediction.folds_at(1.0).sum()),
             }

@@ -34,3 +34,39 @@ def test_verbs_stay_functions_once_their_modules_are_loaded():
     assert wb.bake is warpbump.baking.baker.bake
     assert wb.shade is warpbump.shading.renderer.shade
     assert wb.displace is warpbump.displacement.displace.displace
+
+
+def test_every_third_party_import_of_the_package_is_a_core_dependency():
+    """The quick start installs the package's core dependencies only (`pip install .`): every
+    module the package imports, lazily or not, must come with them, so that no shipped scene or
+    command meets an extra's ImportError (pyvista for the diagnostics pictures, say)."""
+    import ast
+    import sys
+
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    deps = tomllib.loads((root / "pyproject.toml").read_text())["project"]["dependencies"]
+    names = {d.split(";")[0].split(">")[0].split("<")[0].split("=")[0].strip().lower() for d in deps}
+    # import name → distribution name, where they differ
+    dist = {
+        "warp": "warp-lang",
+        "openexr": "openexr",
+        "pil": "pillow",
+        "png": "pypng",
+        "flip_evaluator": "flip-evaluator",
+    }
+    imported = set()
+    for path in (root / "warpbump").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                imported |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                imported.add(node.module.split(".")[0])
+    third_party = {m for m in imported if m not in sys.stdlib_module_names and m != "warpbump"}
+    missing = {m for m in third_party if dist.get(m.lower(), m.lower()) not in names and m != "tomli"}
+    assert "pyvista" in third_party and not missing, missing

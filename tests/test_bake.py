@@ -635,3 +635,26 @@ def test_progress_counts_rows_up_to_the_image_height(device):
     bake(high, procedural.plane(), config, progress=lambda done, total: calls.append((done, total)))
     assert calls[-1] == (36, 36) and len(calls) == 5  # 8-row tiles: 8 + 8 + 8 + 8 + 4
     assert all(b[0] > a[0] for a, b in itertools.pairwise(calls))
+
+
+def test_texels_no_chart_reaches_hold_the_flat_normal(device, tmp_path):
+    """A chart covering a quarter of the map, padded 4 texels: past the padding both normal maps
+    hold (0, 0, 1) — in memory and, written at 8 bits, as (128, 128, 255), Blender's and
+    xNormal's background — not the zero vector (0.5 grey); inside, the baked normals."""
+    from warpbump.io.images import read_image_raw
+    from warpbump.io.maps import save_maps
+
+    high, _ = height_field_grid(40, amp=0.02, k=1)
+    low = procedural.plane(1.0, 1)
+    low = low.replace(corner_uvs=low.corner_uvs * 0.5)
+    maps = bake(high, low, BakeConfig(size=32, padding=4, device=device))
+    far = np.zeros((32, 32), bool)
+    far[:8, :] = True  # rows 0–7 lie ≥ 8 texels above the chart (rows 16–31)
+    for n in (maps.normal_tangent, maps.normal_object):
+        np.testing.assert_array_equal(n[far], np.broadcast_to([0.0, 0.0, 1.0], n[far].shape))
+        assert np.abs(np.linalg.norm(n, axis=-1) - 1.0).max() < 1e-5  # no zero vector anywhere
+    save_maps(maps, tmp_path, bit_depth=8)
+    for name in ("normal_tangent", "normal_object"):
+        rgb, info = read_image_raw(tmp_path / f"{name}.png")
+        assert info["bit_depth"] == 8
+        assert (rgb[far] == [128, 128, 255]).all(), name

@@ -57,7 +57,7 @@ def test_folding_displacement_exits_1_with_report_and_screenshot(capsys, tmp_pat
     report = json.loads((tmp_path / "r.json").read_text())
     assert len(report["pairs"]) > 0
     assert report["prediction"]["predicted_fold_faces"] > 0
-    assert 0 < report["prediction"]["largest_safe_scale_factor"] < 1
+    assert 0 < report["prediction"]["largest_safe_strength"] < 1
     assert flipped == report["n_flipped_faces"]
     img = read_image(tmp_path / "s.PNG")
     assert img.shape[0] > 100 and img.std() > 0.05  # a real picture, not a blank frame

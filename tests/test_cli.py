@@ -101,6 +101,21 @@ def test_bake_writes_every_map(capsys, tmp_path, meshes):
         "--quiet",
     )
     assert code == 0 and "miss 0.000%" in out and "Mrays/s" in out and "warning" not in err
+    # the summary's numbers add up: the rate is the rays over the tracing time it names
+    import re
+
+    m = re.search(r"([\d.]+) Mrays in ([\d.]+) s \(([\d.]+) Mrays/s over its ([\d.]+) s of tracing\)", out)
+    assert m, out
+    info = json.loads((out_dir / "bake.json").read_text())
+    rays, seconds = info["rays_cast"], info["seconds"]
+    assert info["mrays_per_second"] == pytest.approx(rays / 1e6 / seconds["texels"], rel=1e-9)
+    assert m.groups() == (
+        f"{rays / 1e6:.2f}",
+        f"{seconds['total']:.2f}",
+        f"{info['mrays_per_second']:.2f}",
+        f"{seconds['texels']:.2f}",
+    )
+    assert seconds["texels"] <= seconds["total"]
     names = sorted(p.name for p in out_dir.iterdir())
     assert names == [
         "bake.json",

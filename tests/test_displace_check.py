@@ -48,7 +48,7 @@ def test_prediction_summary_compares_with_what_was_detected(folded):
     assert s["predicted_fold_faces"] == int(predicted.sum()) > 0
     assert s["predicted_and_detected"] + s["detected_not_predicted"] == int(detected.sum())
     assert s["predicted_and_detected"] + s["predicted_not_detected"] == int(predicted.sum())
-    assert s["largest_safe_scale"] == pytest.approx(s["largest_safe_scale_factor"] * -1.2)
+    assert s["largest_safe_scale"] == pytest.approx(s["largest_safe_strength"] * -1.2)
 
 
 def test_without_a_height_map_the_mesh_is_checked_as_given():

@@ -368,7 +368,7 @@ def test_channel_walls_pushed_together_detected_not_predicted(device):
     prediction = predict_folds(mesh, d)
     assert not prediction.curvature_folds.any()  # flat walls: 1 + d·κ = 1 everywhere
     assert not prediction.folds_at(1.0).any()  # no face folds locally either
-    assert np.isinf(prediction.largest_safe_scale)
+    assert np.isinf(prediction.largest_safe_strength)
     moved = mesh.replace(positions=prediction.displaced_positions())
     report = check_self_intersections(moved, reference=mesh, device=device)
     assert flagged(report, INTERSECTING) == strip_faces(2) | strip_faces(17)
@@ -759,15 +759,15 @@ def test_sphere_critical_strength_and_curvature():
         p = predict_folds(sphere, np.full(sphere.n_vertices, d))
         # tessellation tolerance: the smooth normals deviate from radial by O(h²)
         np.testing.assert_allclose(p.critical_strength, r / abs(d), rtol=0.03)
-        assert p.largest_safe_scale == pytest.approx(r / abs(d), rel=0.03)
+        assert p.largest_safe_strength == pytest.approx(r / abs(d), rel=0.03)
         assert np.array_equal(p.folds_at(1.0), np.full(sphere.n_faces, abs(d) > r))
         assert np.array_equal(p.curvature_folds, np.full(sphere.n_vertices, abs(d) > r))
         np.testing.assert_allclose(p.vertex_critical_strength, r / abs(d), rtol=0.03)
         assert (p.face_flags(1.0) != 0).sum() == (sphere.n_faces if abs(d) > r else 0)
     p = predict_folds(sphere, np.full(sphere.n_vertices, 5.0))
-    assert np.isinf(p.largest_safe_scale) and not p.folds_at(1e6).any()
+    assert np.isinf(p.largest_safe_strength) and not p.folds_at(1e6).any()
     assert not p.curvature_folds_at(1e6).any()
-    assert p.to_json()["largest_safe_scale"] is None
+    assert p.to_json()["largest_safe_strength"] is None
 
 
 def test_critical_strength_is_the_first_root_of_the_quadratic(rng):

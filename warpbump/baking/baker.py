@@ -74,7 +74,8 @@ class MapSet:
 
     Attributes:
         normal_tangent: unit tangent-space normals (OpenGL green; encoding applies `green`).
-        normal_object: unit object-space normals.
+        normal_object: unit object-space normals. In both, texels outside every chart that the
+            padding did not reach hold the flat normal (0, 0, 1).
         height: signed distance from the low surface along its smoothed normal, mesh units.
         coverage: (H, W) uint8 texel-map mask: 0 empty, 1 inside a face, 2 chart-border texel.
         miss: (H, W) bool, covered texels whose rays all missed (and had no fallback).
@@ -390,6 +391,15 @@ def _high_normals(high: Mesh, source: str) -> np.ndarray:
 MISS_WARNING_PERCENT = 1.0  # a bake missing more of its covered texels than this is suspect
 
 
+def _flat_where_empty(normals: np.ndarray | None) -> np.ndarray | None:
+    """(H, W, 3) normals with every zero vector (a texel left unbaked) set to (0, 0, 1)."""
+    if normals is None:
+        return None
+    empty = ~np.any(normals != 0.0, axis=-1)
+    normals[empty] = (0.0, 0.0, 1.0)
+    return normals
+
+
 def bake_warnings(info: dict) -> list[str]:
     """What a finished bake's statistics (`MapSet.info`) say is probably wrong, as sentences
     for the user: no texel covered, every ray missed, or many covered texels missed."""
@@ -434,7 +444,10 @@ def _finish(out, low, config, maps, front, rear, width, height, dev) -> tuple[Ma
     wp.synchronize_device(dev)
     t_device = time.perf_counter()
     host = {k: (download(v) if v is not None else None) for k, v in padded.items()}
-    normal_ts, normal_os, height_map = host["normal_ts"], host["normal_os"], host["height"]
+    # texels no face covers and the padding did not reach hold the flat normal (0, 0, 1), as in
+    # Blender's and xNormal's maps (128, 128, 255 in 8 bits), not the zero vector
+    normal_ts, normal_os = (_flat_where_empty(host[k]) for k in ("normal_ts", "normal_os"))
+    height_map = host["height"]
     coverage = download(out["coverage"])
     status = download(out["status"])
     t_download = time.perf_counter() - t_device

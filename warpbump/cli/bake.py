@@ -73,7 +73,8 @@ def cmd_bake(args: argparse.Namespace) -> int:
         f"{out}: {i['width']}×{i['height']} × {i['samples_per_texel']} spp, "
         f"coverage {i['coverage_percent']:.1f}%, "
         f"miss {i['miss_percent']:.3f}%, {i['rays_cast'] / 1e6:.2f} Mrays in {i['seconds']['total']:.2f} s "
-        f"({i['mrays_per_second']:.2f} Mrays/s) on {i['device']} ({i['device_name']})"
+        f"({i['mrays_per_second']:.2f} Mrays/s over its {i['seconds']['texels']:.2f} s of tracing) "
+        f"on {i['device']} ({i['device_name']})"
     )
     if maps.unwrapped_low is not None:
         print(f"{out / 'low_unwrapped.obj'}: the low mesh with the xatlas UV atlas these maps use")

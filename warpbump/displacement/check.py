@@ -60,8 +60,8 @@ class DisplacementCheck:
         predicted, detected = self.predicted, self.broken
         return {
             "predicted_fold_faces": int(np.count_nonzero(predicted)),
-            "largest_safe_scale_factor": self.prediction.largest_safe_scale,
-            "largest_safe_scale": self.prediction.largest_safe_scale * self.scale,
+            "largest_safe_strength": self.prediction.largest_safe_strength,
+            "largest_safe_scale": self.prediction.largest_safe_strength * self.scale,
             "predicted_and_detected": int(np.count_nonzero(predicted & detected)),
             "detected_not_predicted": int(np.count_nonzero(detected & ~predicted)),
             "predicted_not_detected": int(np.count_nonzero(predicted & ~detected)),

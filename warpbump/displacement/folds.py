@@ -39,7 +39,7 @@ class FoldPrediction:
             position (`Mesh.vertex_normals` after `weld_positions`, as `warpbump.displacement.displace` uses).
         critical_strength: (F,) smallest strength s > 0 at which the displaced face folds (see
             `face_critical_strength`); inf for faces that never fold (and degenerate faces).
-        largest_safe_scale: min of `critical_strength` (inf when no face ever folds): every
+        largest_safe_strength: min of `critical_strength` (inf when no face ever folds): every
             strength below it is fold-free face by face.
         principal_curvatures: (V, 2) (κ_max, κ_min) of the base (`principal_curvatures`).
         vertex_critical_strength: (V,) smallest s > 0 with 1 + s·d·κ ≤ 0 for a principal κ
@@ -51,7 +51,7 @@ class FoldPrediction:
     displacement: np.ndarray
     normals: np.ndarray
     critical_strength: np.ndarray
-    largest_safe_scale: float
+    largest_safe_strength: float
     principal_curvatures: np.ndarray
     vertex_critical_strength: np.ndarray
     degenerate_faces: np.ndarray
@@ -88,7 +88,7 @@ class FoldPrediction:
         folds = self.folds_at(s)
         return {
             "strength": float(s),
-            "largest_safe_scale": _json_float(self.largest_safe_scale),
+            "largest_safe_strength": _json_float(self.largest_safe_strength),
             "n_predicted_fold_faces": int(np.count_nonzero(folds)),
             "predicted_fold_faces": np.flatnonzero(folds).tolist(),
             "n_curvature_fold_vertices": int(np.count_nonzero(self.curvature_folds_at(s))),
@@ -138,7 +138,7 @@ def predict_folds(base: Mesh, displacement: np.ndarray) -> FoldPrediction:
         displacement=d,
         normals=normals,
         critical_strength=critical,
-        largest_safe_scale=largest,
+        largest_safe_strength=largest,
         principal_curvatures=kappa,
         vertex_critical_strength=vertex_critical,
         degenerate_faces=degenerate,

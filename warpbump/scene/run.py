@@ -369,7 +369,7 @@ def _displace(scene, meshes, maps, out, artefacts, device, say) -> dict:
                 "intersecting_pairs": len(report.pairs),
                 "flipped_faces": result.flipped_faces,
                 "predicted_fold_faces": int(np.count_nonzero(result.predicted)),
-                "largest_safe_scale": float(result.prediction.largest_safe_scale * scale),
+                "largest_safe_scale": float(result.prediction.largest_safe_strength * scale),
                 "seconds": report.seconds,
             }
         )

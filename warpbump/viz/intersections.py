@@ -66,7 +66,10 @@ def _pyvista():
     try:
         import pyvista as pv
     except ImportError as exc:
-        raise InputError("pictures need pyvista: pip install 'warpbump[viz]'") from exc
+        raise InputError(
+            f"pictures need pyvista, a dependency of warpbump that did not import ({exc}): "
+            "reinstall warpbump (pip install warpbump) in this environment"
+        ) from exc
     return pv
 
 
