@@ -658,3 +658,32 @@ def test_texels_no_chart_reaches_hold_the_flat_normal(device, tmp_path):
         rgb, info = read_image_raw(tmp_path / f"{name}.png")
         assert info["bit_depth"] == 8
         assert (rgb[far] == [128, 128, 255]).all(), name
+
+
+def test_bake_warns_about_shared_texels_and_faces_outside_the_tile(device):
+    """Two faces on one UV triangle (a stacked copy) and a mirrored copy of it: the bake says how
+    much of the atlas is shared and by how many chart pairs, mirrored or not; a layout reaching
+    past u = 1 is named; a mirrored atlas whose halves do not overlap draws no warning."""
+    high, _ = height_field_grid(16, amp=0.01)
+    square = procedural.plane(1.0, 1)
+    uv = square.corner_uvs.copy()
+    uv[1] = uv[0]  # face 1 stacked on face 0's UV triangle
+    maps = bake(high, square.replace(corner_uvs=uv), BakeConfig(size=32, device=device))
+    layout = maps.info["uv_layout"]
+    assert layout["overlap_percent"] == pytest.approx(100.0, abs=5.0)
+    assert (layout["overlapping_chart_pairs"], layout["mirrored_chart_pairs"]) == (1, 0)
+    assert any("overlap on" in w and "1 chart pair, 0 mirrored" in w for w in maps.info["warnings"])
+    mirror = uv.copy()
+    mirror[1] = uv[0][[0, 2, 1]]  # the same triangle, the other way round
+    maps = bake(high, square.replace(corner_uvs=mirror), BakeConfig(size=32, device=device))
+    assert maps.info["uv_layout"]["mirrored_chart_pairs"] == 1
+    shifted = square.replace(corner_uvs=square.corner_uvs + [0.5, 0.0])
+    maps = bake(high, shifted, BakeConfig(size=32, device=device))
+    assert maps.info["uv_layout"]["faces_outside_unit_square"] == 2
+    assert any("2 faces reach outside the [0, 1]² UV tile" in w for w in maps.info["warnings"])
+    sphere = bake(
+        procedural.uv_sphere(1.0, 32, 64),
+        mirrored_sphere(8, 16),
+        BakeConfig(size=32, front=0.1, rear=0.1, device=device),
+    )
+    assert sphere.info["uv_layout"]["overlap_percent"] == 0.0 and sphere.info["warnings"] == []

@@ -239,3 +239,46 @@ def test_save_failure_leaves_nothing(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
     with pytest.raises(InputError, match="does not exist"):
         save_mesh(procedural.plane(), tmp_path / "nope" / "p.obj")
+
+
+def _strip_materials(tree: dict) -> None:
+    """What Blender writes for an object without a material: primitives with TEXCOORD_0 and no
+    material, and no materials (textures, images, samplers) at all."""
+    for m in tree["meshes"]:
+        for p in m["primitives"]:
+            p.pop("material", None)
+    for key in ("materials", "textures", "images", "samplers"):
+        tree.pop(key, None)
+
+
+@pytest.mark.parametrize("ext", ["glb", "gltf"])
+def test_gltf_without_a_material_keeps_its_uvs(tmp_path, ext):
+    """trimesh reads TEXCOORD_0 only for primitives with a material; the loader gives such
+    primitives one, so an untextured export keeps the artist's atlas (and a file without UVs
+    still loads without)."""
+    import json
+    import struct
+
+    mesh = procedural.box()
+    path = save_mesh(mesh, tmp_path / f"box.{ext}")
+    if ext == "glb":
+        data = path.read_bytes()
+        length = struct.unpack_from("<I", data, 12)[0]
+        tree = json.loads(data[20 : 20 + length])
+        assert "TEXCOORD_0" in tree["meshes"][0]["primitives"][0]["attributes"]
+        _strip_materials(tree)
+        chunk = json.dumps(tree).encode()
+        chunk += b" " * (-len(chunk) % 4)
+        body = struct.pack("<II", len(chunk), 0x4E4F534A) + chunk + data[20 + length :]
+        path.write_bytes(struct.pack("<III", 0x46546C67, 2, 12 + len(body)) + body)
+    else:
+        tree = json.loads(path.read_text())
+        _strip_materials(tree)
+        path.write_text(json.dumps(tree))
+    back = load_mesh(path)
+    assert back.has_uvs
+    np.testing.assert_allclose(back.corner_uvs, mesh.corner_uvs, atol=1e-6)
+    np.testing.assert_allclose(back.corner_positions(), mesh.corner_positions(), atol=1e-6)
+    stl = load_mesh(save_mesh(back, tmp_path / "box.stl"))
+    bare = load_mesh(save_mesh(stl, tmp_path / f"bare.{ext}"))
+    assert not bare.has_uvs

@@ -214,6 +214,7 @@ def bake(
     t_texels = t_trace - t_texels
 
     result, rays = _finish(out, low, config, maps, front, rear, width, height, dev)
+    result.info["uv_layout"] = _uv_layout(low, atlas_info, dev)
     result.info["warnings"] = bake_warnings(result.info)
     if atlas_info.source == "xatlas":
         result.unwrapped_low = low
@@ -400,23 +401,62 @@ def _flat_where_empty(normals: np.ndarray | None) -> np.ndarray | None:
     return normals
 
 
+# the resolution at which a bake looks for overlapping UV shells (a property of the layout, not
+# of the map size: a coarse raster finds any overlap wider than its texels, at little cost)
+OVERLAP_SCAN_SIZE = 512
+
+
+def _uv_layout(low: Mesh, atlas_info, dev) -> dict:
+    """What the bake's warnings say about the low mesh's UV layout (`MapSet.info["uv_layout"]`):
+    the share of covered texels that two or more faces map to (at `OVERLAP_SCAN_SIZE`²), the
+    chart pairs involved and how many of them are mirrored, and the faces that reach outside
+    the [0, 1]² tile."""
+    from ..geometry.atlas import find_overlaps, rasterize_texels
+
+    texels = rasterize_texels(low, OVERLAP_SCAN_SIZE, OVERLAP_SCAN_SIZE, device=dev.alias)
+    overlaps = find_overlaps(low, texels)
+    return {
+        "overlap_percent": 100.0 * overlaps.fraction,
+        "overlapping_chart_pairs": len(overlaps.chart_pairs),
+        "mirrored_chart_pairs": int(np.count_nonzero(overlaps.mirrored)),
+        "faces_outside_unit_square": atlas_info.outside_unit_square,
+    }
+
+
 def bake_warnings(info: dict) -> list[str]:
     """What a finished bake's statistics (`MapSet.info`) say is probably wrong, as sentences
-    for the user: no texel covered, every ray missed, or many covered texels missed."""
+    for the user: no texel covered, every ray missed or many covered texels missed; UV shells
+    sharing texels, faces outside the [0, 1]² tile."""
     if info["coverage_percent"] == 0.0:
         return ["the low mesh's UVs cover no texel: are they outside [0, 1]² or degenerate?"]
+    warnings = []
     miss = info["miss_percent"]
     if miss == 100.0:
-        return [
+        warnings.append(
             "every ray missed the high mesh: do the two meshes overlap (same units and "
             "placement)? Otherwise widen the search distances (front/rear)"
-        ]
-    if miss > MISS_WARNING_PERCENT:
-        return [
+        )
+    elif miss > MISS_WARNING_PERCENT:
+        warnings.append(
             f"{miss:.1f}% of covered texels missed the high mesh (marked in the miss map): widen "
             "the search distances (front/rear), give a cage, or fill them with closest_if_miss"
-        ]
-    return []
+        )
+    uv = info.get("uv_layout", {})
+    if uv.get("overlap_percent", 0.0) > 0.0:
+        pairs, mirrored = uv["overlapping_chart_pairs"], uv["mirrored_chart_pairs"]
+        warnings.append(
+            f"UV shells overlap on {uv['overlap_percent']:.1f}% of the covered texels ({pairs} chart "
+            f"pair{'s' if pairs != 1 else ''}, {mirrored} mirrored): each shared texel holds the bake "
+            "of the lowest-numbered face over it, and the other faces read it too (`warpbump info` "
+            "lists the pairs)"
+        )
+    if uv.get("faces_outside_unit_square", 0) > 0:
+        n = uv["faces_outside_unit_square"]
+        warnings.append(
+            f"{n} face{'s' if n != 1 else ''} reach outside the [0, 1]² UV tile: what lies outside "
+            "is not baked (UDIM tiles are not supported)"
+        )
+    return warnings
 
 
 def _finish(out, low, config, maps, front, rear, width, height, dev) -> tuple[MapSet, int]:

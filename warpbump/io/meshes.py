@@ -200,7 +200,12 @@ def _load_with_trimesh(path: Path, name: str) -> Mesh:
     import trimesh
 
     try:
-        loaded = trimesh.load(str(path), process=False)
+        if path.suffix.lower() in (".glb", ".gltf"):
+            loaded = _load_gltf_keeping_uvs(path)
+        else:
+            loaded = trimesh.load(str(path), process=False)
+    except InputError:
+        raise
     except Exception as exc:  # trimesh raises many types for corrupt files
         raise InputError(f"cannot read mesh {path}: {_one_line(exc)}") from exc
     if isinstance(loaded, trimesh.Scene):
@@ -239,6 +244,62 @@ def _load_with_trimesh(path: Path, name: str) -> Mesh:
         np.concatenate(normals) if all_n else None,
         name=name,
     )
+
+
+_GLB_MAGIC, _GLB_JSON, _GLB_BIN = 0x46546C67, 0x4E4F534A, 0x004E4942
+
+
+def _load_gltf_keeping_uvs(path: Path):
+    """trimesh's glTF/GLB reader, except that a primitive with TEXCOORD_0 but no material (an
+    untextured export: Blender's default for an object without one) keeps its UVs: trimesh reads
+    TEXCOORD_0 only with a material, so such primitives are given a plain default one first."""
+    import io
+    import json
+    import struct
+
+    import trimesh
+
+    data = path.read_bytes()
+    if path.suffix.lower() == ".glb":
+        if len(data) < 20 or struct.unpack_from("<I", data, 0)[0] != _GLB_MAGIC:
+            raise InputError(f"cannot read mesh {path}: not a GLB file (bad header)")
+        length, kind = struct.unpack_from("<II", data, 12)
+        if kind != _GLB_JSON or 20 + length > len(data):
+            raise InputError(f"cannot read mesh {path}: its first GLB chunk is not JSON")
+        tree = json.loads(data[20 : 20 + length])
+        if not _give_uv_primitives_a_material(tree):
+            return trimesh.load(str(path), process=False)
+        chunk = json.dumps(tree, separators=(",", ":")).encode()
+        chunk += b" " * (-len(chunk) % 4)  # chunks are 4-byte aligned, JSON padded with spaces
+        rest = data[20 + length :]
+        body = struct.pack("<II", len(chunk), _GLB_JSON) + chunk + rest
+        glb = struct.pack("<III", _GLB_MAGIC, 2, 12 + len(body)) + body
+        return trimesh.load(io.BytesIO(glb), file_type="glb", process=False)
+    tree = json.loads(data)
+    if not _give_uv_primitives_a_material(tree):
+        return trimesh.load(str(path), process=False)
+    resolver = trimesh.resolvers.FilePathResolver(str(path))  # its buffers sit beside it
+    return trimesh.load(
+        io.BytesIO(json.dumps(tree).encode()), file_type="gltf", resolver=resolver, process=False
+    )
+
+
+def _give_uv_primitives_a_material(tree: dict) -> bool:
+    """Give every primitive with TEXCOORD_0 and no material a new plain material (in place);
+    whether any needed one."""
+    missing = [
+        p
+        for m in tree.get("meshes", [])
+        for p in m.get("primitives", [])
+        if "TEXCOORD_0" in p.get("attributes", {}) and "material" not in p
+    ]
+    if not missing:
+        return False
+    materials = tree.setdefault("materials", [])
+    materials.append({"name": "warpbump_default", "pbrMetallicRoughness": {}})
+    for p in missing:
+        p["material"] = len(materials) - 1
+    return True
 
 
 def _scene_meshes(scene):
