@@ -687,3 +687,35 @@ def test_bake_warns_about_shared_texels_and_faces_outside_the_tile(device):
         BakeConfig(size=32, front=0.1, rear=0.1, device=device),
     )
     assert sphere.info["uv_layout"]["overlap_percent"] == 0.0 and sphere.info["warnings"] == []
+
+
+def _tall_box():
+    box = procedural.box(1.0)
+    return box.replace(positions=box.positions * [1.0, 1.0, 3.0])  # Z-up: tall along z
+
+
+def test_a_y_up_low_against_a_z_up_high_is_named_and_fixed_by_its_up_axis(device, tmp_path):
+    """A Z-up high and the same shape exported Y-up (Blender's glTF/OBJ: (x, y, z) → (x, z, −y))
+    bake with most rays missing; the warning says the bounds match once turned, not just "widen
+    the distances". Read with up="y" the low is the high's shape again and bakes cleanly."""
+    from warpbump.io.meshes import load_mesh, save_mesh
+
+    high = _tall_box()
+    p = high.positions
+    y_up = high.replace(positions=np.stack([p[:, 0], p[:, 2], -p[:, 1]], axis=1))
+    maps = bake(high, y_up, BakeConfig(size=32, device=device))
+    assert maps.info["miss_percent"] > 50.0
+    assert any("Y-up and Z-up" in w and "--low-up y" in w for w in maps.info["warnings"]), maps.info[
+        "warnings"
+    ]
+    low = load_mesh(save_mesh(y_up, tmp_path / "low_y_up.obj"), up="y")
+    np.testing.assert_allclose(low.corner_positions(), high.corner_positions(), atol=1e-6)
+    maps = bake(high, low, BakeConfig(size=32, device=device))
+    assert maps.info["miss_percent"] == 0.0 and maps.info["low"]["up"] == "y"
+    assert not any("missed" in w for w in maps.info["warnings"])
+
+
+def test_a_low_in_other_units_is_named(device):
+    high = _tall_box()
+    maps = bake(high, high.replace(positions=high.positions * 100.0), BakeConfig(size=16, device=device))
+    assert any("same units" in w for w in maps.info["warnings"]), maps.info["warnings"]

@@ -588,3 +588,22 @@ def test_shade_aovs_hold_the_passes_they_name(capsys, tmp_path, meshes):
     np.testing.assert_allclose(uv[..., :2], ref.uv, atol=1e-6)
     assert (uv[..., 2] == 0).all()
     np.testing.assert_allclose(read_image(tmp_path / "a_shadow.exr"), ref.shadow, atol=1e-6)
+
+
+def test_bake_reads_a_y_up_low_and_records_it(capsys, tmp_path, meshes):
+    """The low plane exported Y-up ((x, y, z) → (x, z, −y): it stands upright) misses the Z-up
+    high everywhere; with --low-up y it is read lying flat again, and bake.json says so."""
+    from warpbump.io.meshes import load_mesh
+
+    flat = load_mesh(meshes["low"])
+    p = flat.positions
+    upright = save_mesh(
+        flat.replace(positions=np.stack([p[:, 0], p[:, 2], -p[:, 1]], axis=1)), tmp_path / "up.obj"
+    )
+    base = ("bake", "--high", meshes["high"], "--size", 16, "--front", 0.05, "--rear", 0.05, "--quiet")
+    code, _, err = run(capsys, *base, "--low", upright, "--out", tmp_path / "a")
+    assert code == 0 and "--low-up y" in err
+    code, _, err = run(capsys, *base, "--low", upright, "--low-up", "y", "--out", tmp_path / "b")
+    info = json.loads((tmp_path / "b" / "bake.json").read_text())
+    assert code == 0 and "warning" not in err and info["miss_percent"] == 0.0
+    assert (info["low"]["up"], info["high"]["up"]) == ("y", "z")

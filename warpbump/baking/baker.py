@@ -215,7 +215,6 @@ def bake(
 
     result, rays = _finish(out, low, config, maps, front, rear, width, height, dev)
     result.info["uv_layout"] = _uv_layout(low, atlas_info, dev)
-    result.info["warnings"] = bake_warnings(result.info)
     if atlas_info.source == "xatlas":
         result.unwrapped_low = low
     t_end = time.perf_counter()
@@ -232,12 +231,16 @@ def bake(
             "settings": _settings(config, front, rear, maps, cage is not None),
             "low": {
                 "name": low.name,
+                "up": low.metadata.get("up", "z"),  # the file's up axis (turned Z-up on reading)
+                "bounds": [v.tolist() for v in low.bounds()],
                 "triangles": low.n_faces,
                 "uv_charts": atlas_info.n_charts,
                 "uv_source": atlas_info.source,
             },
             "high": {
                 "name": high.name,
+                "up": high.metadata.get("up", "z"),
+                "bounds": [v.tolist() for v in high.bounds()],
                 "triangles": high.n_faces,
                 "normals": _high_normals_used(config, high),
             },
@@ -252,6 +255,7 @@ def bake(
             "threads": threads,
         }
     )
+    result.info["warnings"] = bake_warnings(result.info)
     return result
 
 
@@ -423,6 +427,44 @@ def _uv_layout(low: Mesh, atlas_info, dev) -> dict:
     }
 
 
+def _box_overlap(lo_a, hi_a, lo_b, hi_b) -> float:
+    """How well two boxes agree, 0 … 1: the product over the axes of their intervals'
+    intersection over union, each interval grown by 5 % of the larger box's diagonal (so that
+    flat boxes, a plane's, compare by where they lie)."""
+    lo_a, hi_a, lo_b, hi_b = (np.asarray(v, dtype=float) for v in (lo_a, hi_a, lo_b, hi_b))
+    grow = 0.05 * max(float(np.linalg.norm(hi_a - lo_a)), float(np.linalg.norm(hi_b - lo_b)), 1e-30)
+    lo_a, lo_b, hi_a, hi_b = lo_a - grow, lo_b - grow, hi_a + grow, hi_b + grow
+    inter = np.maximum(np.minimum(hi_a, hi_b) - np.maximum(lo_a, lo_b), 0.0)
+    union = np.maximum(hi_a, hi_b) - np.minimum(lo_a, lo_b)
+    return float(np.prod(inter / union))
+
+
+def placement_hint(info: dict) -> str | None:
+    """Why most rays of a bake probably missed, from the meshes' bounds (`MapSet.info`): one mesh
+    much larger than the other (units), or the low mesh's box matching the high mesh's only once
+    turned between Y-up and Z-up (a glTF or Blender OBJ export read as Z-up); None otherwise."""
+    (lo_h, hi_h), (lo_l, hi_l) = (np.asarray(info[k]["bounds"], dtype=float) for k in ("high", "low"))
+    ratio = max(float(np.linalg.norm(hi_h - lo_h)), 1e-30) / max(float(np.linalg.norm(hi_l - lo_l)), 1e-30)
+    if not 0.25 < ratio < 4.0:
+        return (
+            f"the high mesh is {ratio:.3g}× the size of the low mesh: are both in the same units? "
+            "Scale one of them before baking"
+        )
+    as_is = _box_overlap(lo_h, hi_h, lo_l, hi_l)
+    # the low mesh's box turned Y-up → Z-up ((x, y, z) → (x, −z, y)) and Z-up → Y-up
+    y_to_z = (np.array([lo_l[0], -hi_l[2], lo_l[1]]), np.array([hi_l[0], -lo_l[2], hi_l[1]]))
+    z_to_y = (np.array([lo_l[0], lo_l[2], -hi_l[1]]), np.array([hi_l[0], hi_l[2], -lo_l[1]]))
+    turned = max(_box_overlap(lo_h, hi_h, *y_to_z), _box_overlap(lo_h, hi_h, *z_to_y))
+    if turned > 0.8 and turned > as_is + 0.2:
+        return (
+            "the two meshes' bounds match once one is turned between Y-up and Z-up: is one of "
+            "them a Y-up file (glTF, Blender's OBJ export)? Say so with --low-up y or --high-up y"
+        )
+    if as_is < 0.05:
+        return "the two meshes' bounds hardly overlap: are they in the same place and units?"
+    return None
+
+
 def bake_warnings(info: dict) -> list[str]:
     """What a finished bake's statistics (`MapSet.info`) say is probably wrong, as sentences
     for the user: no texel covered, every ray missed or many covered texels missed; UV shells
@@ -431,15 +473,23 @@ def bake_warnings(info: dict) -> list[str]:
         return ["the low mesh's UVs cover no texel: are they outside [0, 1]² or degenerate?"]
     warnings = []
     miss = info["miss_percent"]
+    hint = placement_hint(info) if miss > 50.0 else None
     if miss == 100.0:
         warnings.append(
-            "every ray missed the high mesh: do the two meshes overlap (same units and "
-            "placement)? Otherwise widen the search distances (front/rear)"
+            "every ray missed the high mesh: "
+            + (
+                hint
+                or "do the two meshes overlap (same units and placement)? Otherwise widen the "
+                "search distances (front/rear)"
+            )
         )
     elif miss > MISS_WARNING_PERCENT:
         warnings.append(
-            f"{miss:.1f}% of covered texels missed the high mesh (marked in the miss map): widen "
-            "the search distances (front/rear), give a cage, or fill them with closest_if_miss"
+            f"{miss:.1f}% of covered texels missed the high mesh (marked in the miss map): "
+            + (
+                hint
+                or "widen the search distances (front/rear), give a cage, or fill them with closest_if_miss"
+            )
         )
     uv = info.get("uv_layout", {})
     if uv.get("overlap_percent", 0.0) > 0.0:

@@ -12,6 +12,7 @@ from .common import (
     ProgressMeter,
     add_normal_map_output_options,
     add_setting_flags,
+    add_up_flag,
     check_png_options,
     given_settings,
     int_arg,
@@ -40,6 +41,8 @@ def add_parser(sub) -> None:
         default=None,
         help="cage mesh with the low mesh's topology: rays go from the cage towards the low surface",
     )
+    add_up_flag(bk, "--high-up", "high")
+    add_up_flag(bk, "--low-up", "low (and cage)")
     add_setting_flags(bk, BakeConfig)
     add_normal_map_output_options(bk)
     bk.add_argument("--quiet", "-q", action="store_true", help="no progress display")
@@ -61,9 +64,9 @@ def cmd_bake(args: argparse.Namespace) -> int:
         raise InputError("--horizon-distance applies to the horizon map: add --maps ... horizon")
     config = BakeConfig(**given, green=GreenConvention(args.green))
     out = check_output_directory(args.out)  # before the bake, not after it
-    high = load_mesh(args.high)
-    low = load_mesh(args.low)
-    cage = load_mesh(args.cage) if args.cage else None
+    high = load_mesh(args.high, up=args.high_up)
+    low = load_mesh(args.low, up=args.low_up)
+    cage = load_mesh(args.cage, up=args.low_up) if args.cage else None
     meter = ProgressMeter("baking", enabled=not args.quiet)
     maps = bake(high, low, config, cage=cage, progress=meter.update)
     meter.close()

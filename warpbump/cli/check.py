@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ..io.meshes import MESH_EXTENSIONS
 from ..types import InputError
-from .common import MESH_FILES, HelpFormatter
+from .common import MESH_FILES, HelpFormatter, add_up_flag
 
 
 def add_parser(sub) -> None:
@@ -26,6 +26,7 @@ def add_parser(sub) -> None:
         formatter_class=HelpFormatter,
     )
     ck.add_argument("mesh", help=f"mesh file ({MESH_FILES})")
+    add_up_flag(ck, "--mesh-up", "mesh")
     ck.add_argument("--height", default=None, help="height map to displace by (.png or .exr)")
     ck.add_argument(
         "--scale", type=float, default=None, help="displacement scale in mesh units (with --height)"
@@ -110,7 +111,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         if height.ndim == 3:
             height = height[..., 0]
     result = displace_and_check(
-        load_mesh(args.mesh),
+        load_mesh(args.mesh, up=args.mesh_up),
         height,
         scale=args.scale,
         mid_level=mid_level,

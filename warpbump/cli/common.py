@@ -9,7 +9,7 @@ import sys
 import time
 
 from ..config import Kind, SettingField, settings_of
-from ..io.meshes import MESH_EXTENSIONS
+from ..io.meshes import MESH_EXTENSIONS, UP_AXES
 from ..types import GreenConvention, InputError, MapName, values
 
 
@@ -83,6 +83,18 @@ def given_settings(args: argparse.Namespace, config: type) -> dict:
     """The settings of `config` given on the command line (flags left out are None)."""
     given = {f.name: getattr(args, f.name) for f in settings_of(config) if f.flag}
     return {k: tuple(v) if isinstance(v, list) else v for k, v in given.items() if v is not None}
+
+
+def add_up_flag(parser: argparse.ArgumentParser, flag: str, what: str) -> None:
+    """``flag`` {z, y}: the up axis of the `what` file; y (glTF, Blender's OBJ export) is turned
+    to warpbump's Z-up on reading (`warpbump.io.meshes.load_mesh`)."""
+    parser.add_argument(
+        flag,
+        choices=UP_AXES,
+        default="z",
+        help=f"up axis of the {what} file; y (glTF, Blender's OBJ export) is turned Z-up on "
+        "reading (default: z)",
+    )
 
 
 def add_normal_map_output_options(parser: argparse.ArgumentParser) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from .common import MESH_FILES
+from .common import MESH_FILES, add_up_flag
 
 
 def add_parser(sub) -> None:
@@ -18,6 +18,7 @@ def add_parser(sub) -> None:
         "problems of its MikkTSpace tangent frame.",
     )
     info.add_argument("mesh", help=f"mesh file ({MESH_FILES})")
+    add_up_flag(info, "--mesh-up", "mesh")
     info.add_argument(
         "--size",
         type=int,
@@ -34,7 +35,11 @@ def cmd_info(args: argparse.Namespace) -> int:
     from ..io.meshes import load_mesh
 
     report = describe_mesh(
-        load_mesh(args.mesh), args.mesh, size=args.size, auto_uv=args.auto_uv, device=args.device
+        load_mesh(args.mesh, up=args.mesh_up),
+        args.mesh,
+        size=args.size,
+        auto_uv=args.auto_uv,
+        device=args.device,
     )
     if args.json:
         print(json.dumps(report, indent=2))

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..config import ShadeConfig
 from ..types import InputError
-from .common import HelpFormatter, add_setting_flags, given_settings
+from .common import HelpFormatter, add_setting_flags, add_up_flag, given_settings
 
 
 def add_parser(sub) -> None:
@@ -25,6 +25,7 @@ def add_parser(sub) -> None:
         formatter_class=HelpFormatter,
     )
     sh.add_argument("mesh", help="the low mesh (with UVs) the maps belong to")
+    add_up_flag(sh, "--mesh-up", "mesh")
     sh.add_argument("--maps", required=True, help="directory of maps, as written by 'warpbump bake'")
     sh.add_argument("--out", "-o", required=True, help="output image (.png sRGB or .exr linear)")
     sh.add_argument(
@@ -87,7 +88,7 @@ def cmd_shade(args: argparse.Namespace) -> int:
         width, height = (int(v) for v in args.size.lower().split("x"))
     except ValueError:
         raise InputError(f"--size must look like 640x480, got {args.size!r}") from None
-    mesh = load_mesh(args.mesh)
+    mesh = load_mesh(args.mesh, up=args.mesh_up)
     maps = load_maps(args.maps, albedo=args.albedo)
     mismatch = baked_for(args.maps, mesh)
     if mismatch:

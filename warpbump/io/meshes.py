@@ -23,7 +23,12 @@ from .files import atomic_output, check_input_file
 TRIANGULATIONS = ("mikktspace", "fan")
 
 
-def load_mesh(path: str | os.PathLike, *, triangulation: str = "mikktspace") -> Mesh:
+UP_AXES = ("z", "y")
+"""The up axes a mesh file may use: warpbump works Z-up; a Y-up file (glTF always, Blender's OBJ
+export by default) is turned to Z-up on reading (`load_mesh(up="y")`)."""
+
+
+def load_mesh(path: str | os.PathLike, *, triangulation: str = "mikktspace", up: str = "z") -> Mesh:
     """Load a mesh file into a `Mesh`.
 
     Args:
@@ -31,6 +36,9 @@ def load_mesh(path: str | os.PathLike, *, triangulation: str = "mikktspace") -> 
             transforms) are flattened into one mesh in the scene's world space.
         triangulation: how OBJ quads are split: "mikktspace" (shorter UV diagonal) or "fan"
             (corner 0 to every other corner, what most exporters do). N-gons are always fanned.
+        up: the file's up axis, "z" (kept as it is) or "y" (turned to Z-up: (x, y, z) →
+            (x, −z, y), positions and normals, the inverse of Blender's glTF/OBJ Y-up export);
+            recorded as ``metadata["up"]``.
 
     Raises:
         InputError: missing, unreadable or corrupt file; unsupported format; empty mesh;
@@ -41,6 +49,8 @@ def load_mesh(path: str | os.PathLike, *, triangulation: str = "mikktspace") -> 
         raise InputError(
             f"unknown triangulation {triangulation!r}; choose one of {', '.join(TRIANGULATIONS)}"
         )
+    if up not in UP_AXES:
+        raise InputError(f"unknown up axis {up!r}; choose one of {', '.join(UP_AXES)}")
     name = path.stem
     try:
         mesh = MESH_FORMATS[path.suffix.lower()][0](path, name, triangulation)
@@ -48,7 +58,10 @@ def load_mesh(path: str | os.PathLike, *, triangulation: str = "mikktspace") -> 
         raise
     except (ValueError, IndexError, KeyError, TypeError, OSError, UnicodeDecodeError, AttributeError) as exc:
         raise InputError(f"cannot read mesh {path}: {_one_line(exc)}") from exc
+    if up == "y":
+        mesh = _y_up_to_z_up(mesh)
     mesh.metadata["source"] = str(path)
+    mesh.metadata["up"] = up
     return mesh
 
 
@@ -246,7 +259,18 @@ def _load_with_trimesh(path: Path, name: str) -> Mesh:
     )
 
 
-_GLB_MAGIC, _GLB_JSON, _GLB_BIN = 0x46546C67, 0x4E4F534A, 0x004E4942
+def _y_up_to_z_up(mesh: Mesh) -> Mesh:
+    """The mesh turned from Y-up to Z-up: (x, y, z) → (x, −z, y), a rotation (so faces keep
+    their winding and UVs their meaning), applied to positions and file normals."""
+
+    def turn(v: np.ndarray) -> np.ndarray:
+        return np.stack([v[..., 0], -v[..., 2], v[..., 1]], axis=-1)
+
+    normals = None if mesh.corner_normals is None else turn(mesh.corner_normals)
+    return mesh.replace(positions=turn(mesh.positions), corner_normals=normals)
+
+
+_GLB_MAGIC, _GLB_JSON = 0x46546C67, 0x4E4F534A
 
 
 def _load_gltf_keeping_uvs(path: Path):
