@@ -986,3 +986,32 @@ def test_the_scene_as_data_has_the_configs_settings_as_keys_of_their_tables():
         "dither",
     ]
     assert "mode" not in d["render"] and "albedo" not in d["render"]  # per mode / the material's
+
+
+def test_a_mesh_file_can_be_read_y_up(tmp_path):
+    """`up = "y"` on a mesh file reads it turned Z-up, as `load_mesh(up="y")` does; "z" (the
+    default) leaves it as it is, and another value is refused with the key's line."""
+    import numpy as np
+
+    from warpbump.geometry import procedural
+    from warpbump.io.meshes import save_mesh
+    from warpbump.scene.run import build_mesh
+
+    box = procedural.box(1.0)
+    box = box.replace(positions=box.positions * [1.0, 1.0, 3.0])
+    p = box.positions
+    save_mesh(box.replace(positions=np.stack([p[:, 0], p[:, 2], -p[:, 1]], axis=1)), tmp_path / "tall.obj")
+    text = """\
+    [meshes.low]
+    file = "tall.obj"
+    up = "y"
+    [bake]
+    high = "low"
+    low = "low"
+    """
+    spec = load_scene(write(tmp_path, text)).meshes["low"]
+    assert spec.up == "y"
+    np.testing.assert_allclose(build_mesh(spec).corner_positions(), box.corner_positions(), atol=1e-6)
+    assert load_scene(write(tmp_path, text.replace('up = "y"', ""))).meshes["low"].up == "z"
+    with pytest.raises(InputError, match="up"):
+        load_scene(write(tmp_path, text.replace('up = "y"', 'up = "x"')))

@@ -14,7 +14,7 @@ from collections.abc import Callable
 from types import MappingProxyType
 
 from ..config import BakeConfig, DisplaceConfig, ShadeConfig
-from ..io.meshes import MESH_EXTENSIONS, TRIANGULATIONS
+from ..io.meshes import MESH_EXTENSIONS, TRIANGULATIONS, UP_AXES
 from ..types import (
     ShadingMode,
     values,
@@ -181,7 +181,15 @@ def _build_mesh(values, variant, at):
     if variant.name == "file":
         path = (*at.path, "file")
         origin = f"{at.ctx.label}:{at.ctx.locator.line(path)}: {dotted_path(path)}"
-        return MeshSpec(name, "file", values["file"], values["triangulation"], MappingProxyType({}), origin)
+        return MeshSpec(
+            name,
+            "file",
+            values["file"],
+            values["triangulation"],
+            MappingProxyType({}),
+            origin,
+            up=values["up"],
+        )
     params = {f.name: values[f.name] for f in variant.fields}
     return MeshSpec(
         name, variant.name, None, None, MappingProxyType(params), function=GENERATORS[variant.name][0]
@@ -206,6 +214,12 @@ MESH = Table(
                     String(TRIANGULATIONS),
                     "mikktspace",
                     "how polygons are split: along the shorter UV diagonal (mikktspace) or as fans",
+                ),
+                Field(
+                    "up",
+                    String(UP_AXES),
+                    "z",
+                    "the file's up axis: y (glTF, Blender's OBJ export) is turned Z-up on reading",
                 ),
             ),
             "A mesh file (`warpbump.load_mesh`).",

@@ -114,7 +114,7 @@ def build_mesh(spec) -> Mesh:
         from ..io.meshes import load_mesh
 
         try:
-            return load_mesh(spec.file, triangulation=spec.triangulation or "mikktspace")
+            return load_mesh(spec.file, triangulation=spec.triangulation or "mikktspace", up=spec.up)
         except InputError as exc:  # say where the scene names the file
             raise InputError(f"{spec.origin}: {exc}" if spec.origin else str(exc)) from exc
     builder = getattr(procedural, spec.function, None)

@@ -61,6 +61,7 @@ class MeshSpec:
         origin: ``FILE:LINE: meshes.NAME.file`` where the scene names its file ("" for a
             generator), the prefix of an error in reading it.
         function: the `warpbump.geometry.procedural` function of a generator (None for a file).
+        up: the file's up axis, "z" or "y" (turned Z-up on reading, ``load_mesh(up=...)``).
     """
 
     name: str
@@ -71,6 +72,8 @@ class MeshSpec:
     origin: str = field(default="", compare=False, metadata={"internal": True})
     function: str | None = field(default=None, metadata={"internal": True})
     """Name of the `warpbump.geometry.procedural` function that builds it (None for a file)."""
+    up: str = "z"
+    """The file's up axis (``load_mesh(up=...)``); "z" for a generator."""
 
 
 @dataclass(frozen=True)
