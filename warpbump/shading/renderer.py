@@ -213,9 +213,17 @@ class Image:
 class Renderer:
     """A mesh and its maps on a Warp device, ready to render any mode many times.
 
-    Builds once: the low mesh's BVH, MikkTSpace frames and ∂P/∂u, ∂P/∂v; mip chains of the
-    normal, object-normal and albedo maps; the height field with its maximum mip-map; and, on
-    first use, the displaced micro-mesh of the ground truth."""
+    Builds once: the low mesh's BVH, MikkTSpace frames, ∂P/∂u, ∂P/∂v and face neighbours; mip
+    chains of the normal, object-normal and albedo maps; the height field with its maximum
+    mip-map, over the faces and (``smooth_base``) over the low mesh's smooth base
+    (`warpbump.baking.smooth_base`); and, on first use, the displaced micro-mesh of the ground
+    truth.
+
+    Attributes:
+        smooth_base: whether the mesh-base searches, `bump` on the mesh and the ground truth read
+            the heights over the smooth base: True unless a texel lies on two faces (overlapping
+            UV shells, or UVs past [0, 1]²), where φ has no one value.
+    """
 
     def __init__(
         self, mesh: Mesh, maps: SurfaceMaps, *, device: str | None = None, micro_subdivision: int = 2
