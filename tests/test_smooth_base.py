@@ -6,7 +6,7 @@ slope jump at every low edge; bilinear reads round it off into ridges that bump 
 mesh horizon and the ground truth's micro-mesh showed. Measured from the smooth base (Phong
 tessellation of the low mesh with α = ½) the same surface has no such jumps. Checked against
 independent truth: the φ formula in NumPy float64; a sphere, whose smooth base is the sphere
-itself to third order; bump mapping and the ground truth's own normals against the analytic
+itself to within 5e-4 on 15° faces; bump mapping and the ground truth's own normals against the analytic
 sphere normal, beside the flat-face reading that shows the ridges.
 """
 
@@ -46,7 +46,7 @@ def test_smooth_offset_matches_the_float64_formula():
 
 def test_the_smooth_base_of_a_sphere_is_the_sphere():
     """On a UV sphere with its exact (radial) normals the flat faces lie up to 1.7e-2 below the
-    sphere along n̂; the smooth base, up to 5e-4 (α = ½ matches a circle to second order)."""
+    sphere along n̂; the smooth base, up to 5e-4 (measured: α = ½ is where a circle's sag cancels)."""
     faces, b = _random_points(COARSE, 4000, seed=2)
     p = COARSE.positions[COARSE.faces[faces]]
     n = COARSE.shading_normals()[faces]

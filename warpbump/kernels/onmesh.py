@@ -23,6 +23,7 @@ point query instead of a texture fetch.
 
 import warp as wp
 
+from .frames import interpolate_frame
 from .heightmodes import raycast_step_count
 from .uvz import (
     MIN_NORMAL_COMPONENT,
@@ -50,7 +51,7 @@ WALK_FACES = wp.constant(6)
 # A barycentric weight above −this counts as inside the face (float32 round-off on edges).
 WALK_TOLERANCE = wp.constant(1.0e-6)
 # Phong tessellation's shape factor (Boubekeur & Alexa 2008) for the smooth base: at ½ a sphere
-# sampled with its exact normals is reproduced to third order (a 12-ring UV sphere: 4e-4 off,
+# sampled with its exact normals is reproduced closely (a 12-ring UV sphere: 4e-4 off, 24 rings 3e-5,
 # against 1.7e-2 for its flat faces and 8e-3 at ¾, the paper's choice for looks).
 SMOOTH_BASE_SHAPE = wp.constant(0.5)
 
@@ -68,6 +69,23 @@ class Surface:
     neighbors: wp.array(dtype=wp.vec3i)  # per face: the face across the edge opposite corner k, or −1
     smooth_base: int  # 1: the height field is measured from the smooth base (`smooth_offset`), 0: the faces
     base_reach: float  # the largest |smooth_offset| over the mesh (0 without smooth_base), mesh units
+
+
+@wp.func
+def surface_frame(surf: Surface, f: int, b0: float, b1: float) -> wp.mat33:
+    """The MikkTSpace frame of face f at barycentrics (b0, b1) (`frames.interpolate_frame` of its
+    corners): rows T, B, N, unnormalised."""
+    c = 3 * f
+    return interpolate_frame(
+        surf.normals[c],
+        surf.normals[c + 1],
+        surf.normals[c + 2],
+        surf.tangents[c],
+        surf.tangents[c + 1],
+        surf.tangents[c + 2],
+        b0,
+        b1,
+    )
 
 
 @wp.struct

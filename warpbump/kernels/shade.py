@@ -32,6 +32,7 @@ from .onmesh import (
     mesh_search,
     mesh_shadow,
     mesh_steep_parallax,
+    surface_frame,
 )
 from .sampling import MipTexture, lod_from_footprint, sample_trilinear, toksvig_exponent
 from .shadows import horizon_visibility, shadow_hard, shadow_soft
@@ -241,16 +242,7 @@ def shade_kernel(
         b2 = 1.0 - b0 - b1
         p = ray.origin + ray.direction * q.t
         uv0 = surf.uvs[c] * b0 + surf.uvs[c + 1] * b1 + surf.uvs[c + 2] * b2
-        frame = interpolate_frame(
-            surf.normals[c],
-            surf.normals[c + 1],
-            surf.normals[c + 2],
-            surf.tangents[c],
-            surf.tangents[c + 1],
-            surf.tangents[c + 2],
-            b0,
-            b1,
-        )
+        frame = surface_frame(surf, f, b0, b1)
         n_smooth = wp.normalize(wp.vec3(frame[2, 0], frame[2, 1], frame[2, 2]))
         pu = surf.face_pu[f]
         pv = surf.face_pv[f]
@@ -369,17 +361,7 @@ def shade_kernel(
                     base_point = mh.point - mh.normal * (mh.z + mh.offset)
                     point = mh.point + mh.normal * (hit_z - mh.z)
                     # the hit may lie in another face or chart: decode its normals in its frame
-                    hc = 3 * mh.face
-                    frame = interpolate_frame(
-                        surf.normals[hc],
-                        surf.normals[hc + 1],
-                        surf.normals[hc + 2],
-                        surf.tangents[hc],
-                        surf.tangents[hc + 1],
-                        surf.tangents[hc + 2],
-                        mh.bary[0],
-                        mh.bary[1],
-                    )
+                    frame = surface_frame(surf, mh.face, mh.bary[0], mh.bary[1])
                 if params.shadows != ShadowKind.NONE:
                     shadow_kind = 3
             else:

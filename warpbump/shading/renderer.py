@@ -364,7 +364,7 @@ class Renderer:
         face and barycentrics on the low mesh, and ``normals`` is empty — else ``"micro_mesh"``,
         ``normals`` the micro-mesh's corner normals and ``frames`` the default struct."""
         if self._micro is None:
-            from .ground_truth import displaced_micro_mesh_on_base, fitting_subdivision
+            from .ground_truth import displaced_micro_mesh, displaced_micro_mesh_on_base, fitting_subdivision
 
             dev = self.device
             subdivision = fitting_subdivision(
@@ -392,7 +392,12 @@ class Renderer:
                 frames.normal_map = self._normal_tex.struct
                 normals = wp.empty(0, dtype=wp.vec3, device=dev)
             else:
-                m, _ = displaced_micro_mesh_on_base(*args, **kwargs)
+                # the base points are needed only for the base's height (smooth base)
+                m = (
+                    displaced_micro_mesh_on_base(*args, **kwargs)[0]
+                    if self.smooth_base
+                    else displaced_micro_mesh(*args, **kwargs)
+                )
                 normals = wp.array(
                     m.corner_normals.reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=dev
                 )
