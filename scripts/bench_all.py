@@ -55,6 +55,7 @@ from warpbump.baking.baker import _low_arrays, bake, high_mesh_bvh
 from warpbump.config import BakeConfig
 from warpbump.geometry import procedural
 from warpbump.geometry.atlas import UVRasterizer
+from warpbump.geometry.tangents import compute_tangents
 from warpbump.kernels import bake as bake_kernels
 from warpbump.runtime.device import init_warp, resolve_device
 
@@ -272,7 +273,7 @@ def bake_rays(low, high_device_mesh, size: int, grid: int, device):
     order of the baker's sample slots (`kernels.bake.sample_slot` with the baker's current
     `SAMPLE_LANES` and `SAMPLE_MORTON`)."""
     config = BakeConfig(size=size, samples=grid, front=FRONT, rear=REAR, device=str(device))
-    low_arrays = _low_arrays(low, None, config, device)
+    low_arrays = _low_arrays(low, None, compute_tangents(low, config.tangent_basis), device)
     rasterizer = UVRasterizer(low, size, size, grid, device)
     texels = rasterizer.allocate(size)
     rasterizer.rasterize_rows(0, size, texels)

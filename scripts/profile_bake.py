@@ -30,6 +30,7 @@ from warpbump.baking.baker import _face_texel_size, _high_normals, _low_arrays, 
 from warpbump.config import BakeConfig
 from warpbump.geometry import procedural
 from warpbump.geometry.atlas import UVRasterizer
+from warpbump.geometry.tangents import compute_tangents
 from warpbump.kernels import bake as bk
 from warpbump.kernels import raster
 from warpbump.runtime import transfer as _transfer
@@ -164,7 +165,7 @@ def main() -> None:
         bake_once(high, low, config, dev)
 
     mesh = high_mesh_bvh(high, config, dev)
-    la = _low_arrays(low, None, config, dev)
+    la = _low_arrays(low, None, compute_tangents(low, config.tangent_basis), dev)
     uv = UVRasterizer(low, size, size, grid, dev)
     tile = int(bk.TILE)
     texels = (-(-size // tile) * tile) ** 2

@@ -51,10 +51,13 @@ def bumpy_sphere(rings: int, segments: int):
     return procedural.bumpy_sphere(rings, segments), procedural.bumpy_sphere_normal
 
 
-def decode_tangent_space(low: Mesh, texels: atlas.TexelMap, n_ts: np.ndarray, sample: int = 0):
-    """NumPy float64 decode of a tangent-space map with the low mesh's per-pixel MikkTSpace frame
-    (n = normalize(x·T + y·B + z·N), B = w·cross(N, T)) at each texel's first sample."""
-    tang = compute_tangents(low).astype(np.float64)
+def decode_tangent_space(
+    low: Mesh, texels: atlas.TexelMap, n_ts: np.ndarray, sample: int = 0, basis: str = "auto"
+):
+    """NumPy float64 decode of a tangent-space map with the low mesh's per-pixel frame (its file
+    tangents, else MikkTSpace; n = normalize(x·T + y·B + z·N), B = w·cross(N, T)) at each
+    texel's first sample."""
+    tang = compute_tangents(low, basis).astype(np.float64)
     nrm = low.shading_normals()
     f = texels.face[..., sample]
     ok = f >= 0
@@ -194,6 +197,43 @@ def test_every_texel_of_a_mirrored_non_square_atlas_decodes_to_the_high_normal(d
             assert e.mean() < 0.25 and np.percentile(e, 99) < 1.5, (name, part, e.mean(), e.max())
     # the heights are the distances to the scaled sphere along the ray (within its bumps)
     assert (maps.height[inside] > 0.0).all() and maps.height[inside].max() < 0.1
+
+
+def test_the_low_files_tangents_are_the_tangent_maps_frame(device):
+    """A low mesh whose file carries tangents (MikkTSpace's turned 7° on every other face, as a
+    frame computed on quads before their split is): by default the map is baked in that frame
+    (NumPy decode with the file's frame gives the object-space normal, mirrored chart included),
+    `--tangents mikktspace` bakes in MikkTSpace's, the two differ by the twist, and the bake
+    says so."""
+    from test_mesh import _with_file_tangents
+
+    low = _with_file_tangents(mirrored_sphere(12, 24), 7.0)
+    high, _ = bumpy_sphere(48, 96)
+    high = high.replace(positions=high.positions * 1.05)
+    config = BakeConfig(size=64, height=32, samples=1, front=0.12, rear=0.01, device=device)
+    texels = atlas.rasterize_texels(low, 64, 32, device=device)
+    inside = (texels.face[..., 0] >= 0) & (texels.mask == 1)
+    decoded = {}
+    for basis in ("auto", "mikktspace"):
+        maps = bake(high, low, dataclasses.replace(config, tangent_basis=basis))
+        frame = "file" if basis == "auto" else "mikktspace"
+        got, *_ = decode_tangent_space(low, texels, maps.normal_tangent.astype(np.float64), basis=frame)
+        assert angle_deg(got, maps.normal_object)[inside].max() < 0.05, basis
+        decoded[basis] = maps.normal_tangent
+        assert maps.info["tangents"]["basis"] == frame == maps.info["settings"]["tangent_basis"]
+        check = maps.info["tangents"]["file_vs_mikktspace"]
+        assert check["over_1deg"] == 3 * (low.n_faces // 2) and abs(check["max_degrees"] - 7.0) < 0.01
+        assert any("differ from MikkTSpace" in w for w in maps.info["warnings"])
+        np.testing.assert_allclose(
+            maps.low_with_tangents.corner_tangents, compute_tangents(low, frame), atol=1e-6
+        )
+    twisted = inside & (texels.face[..., 0] % 2 == 1)
+    xy = {k: np.arctan2(v[..., 1], v[..., 0]) for k, v in decoded.items()}
+    tilt = np.linalg.norm(decoded["auto"][..., :2], axis=-1)
+    turned = np.degrees((xy["mikktspace"] - xy["auto"] + np.pi) % (2 * np.pi) - np.pi)[twisted & (tilt > 0.1)]
+    assert len(turned) > 50 and np.median(np.abs(turned)) > 5.0
+    with pytest.raises(InputError, match="carries no tangents"):
+        bake(high, mirrored_sphere(12, 24), dataclasses.replace(config, tangent_basis="file"))
 
 
 def test_front_and_rear_distances_are_not_interchangeable(device):
@@ -719,3 +759,134 @@ def test_a_low_in_other_units_is_named(device):
     high = _tall_box()
     maps = bake(high, high.replace(positions=high.positions * 100.0), BakeConfig(size=16, device=device))
     assert any("same units" in w for w in maps.info["warnings"]), maps.info["warnings"]
+
+
+# ------------------------------------------------------------------ ray normals on hard edges
+def grooved_box(size: float, n: int, amp: float):
+    """A box of side `size` whose every face carries h(s, r) = amp·sin(π(s+1))·sin(π(r+1)) along
+    its normal (s, r ∈ [−1, 1] across the face, h = 0 at its border), n×n quads per face with
+    the analytic normals; and the analytic normal function normal(face normal, s, r)."""
+    half = size / 2
+    low = procedural.box(size)
+    pos, faces, normals = [], [], []
+
+    def frame(nrm):
+        t = np.roll(nrm, 1) if nrm.sum() > 0 else -np.roll(nrm, 1)
+        t = np.abs(t) * (1 if nrm.sum() > 0 else -1)
+        return t, np.cross(nrm, t)
+
+    def normal(nrm, s, r):
+        t, b = frame(nrm)
+        hs = amp * np.pi * np.cos(np.pi * (s + 1)) * np.sin(np.pi * (r + 1))
+        hr = amp * np.pi * np.sin(np.pi * (s + 1)) * np.cos(np.pi * (r + 1))
+        v = half * nrm - hs[..., None] * t - hr[..., None] * b
+        return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+    g = np.linspace(-1, 1, n + 1)
+    s, r = (a.ravel() for a in np.meshgrid(g, g))
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    quads = np.stack([idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]], -1).reshape(-1, 4)
+    for axis, sign in [(0, 1), (0, -1), (1, 1), (1, -1), (2, 1), (2, -1)]:
+        nrm = np.zeros(3)
+        nrm[axis] = sign
+        t, b = frame(nrm)
+        h = amp * np.sin(np.pi * (s + 1)) * np.sin(np.pi * (r + 1))
+        base = sum(len(p) for p in pos)
+        pos.append(half * (nrm + s[:, None] * t + r[:, None] * b) + h[:, None] * nrm)
+        tri = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]]) + base
+        faces.append(tri)
+        normals.append(normal(nrm, s, r))
+    pos, faces, normals = np.concatenate(pos), np.concatenate(faces), np.concatenate(normals)
+    return low, Mesh(pos, faces, None, normals[faces], name="grooved_box"), normal
+
+
+@pytest.mark.parametrize("samples", [1, 2])
+def test_mesh_ray_normals_on_a_hard_edged_low_match_per_face_rays(device, samples):
+    """A box low with every edge hard, grooves on every flat face: with ray_normals="mesh" each
+    texel's ray stands square on its face, so the baked normal is the high surface's normal
+    straight above the texel (the per-face-ray reference, analytic) to ≤ 0.1° away from the
+    edges, on all six faces; the averaged normals (leaning up to 55° at the corners) project
+    the grooves at a slant, and the heights are those of the grooves over each texel."""
+    size, amp = 1.0, 0.03
+    low, high, normal = grooved_box(size, 64, amp)
+    config = BakeConfig(size=96, height=64, samples=samples, front=0.1, rear=0.1, padding=0, device=device)
+    texels = atlas.rasterize_texels(low, 96, 64, device=device)
+    inside = (texels.face[..., 0] >= 0) & (texels.mask == 1)
+    _, pos, _, _ = decode_tangent_space(low, texels, np.tile([0.0, 0.0, 1.0], (64, 96, 1)))
+    face_n = low.face_normals()[np.maximum(texels.face[..., 0], 0)]
+    tangent = np.where(face_n.sum(-1, keepdims=True) > 0, 1.0, -1.0) * np.abs(np.roll(face_n, 1, axis=-1))
+    s = np.einsum("...i,...i", pos, tangent) / (size / 2)
+    r = np.einsum("...i,...i", pos, np.cross(face_n, tangent)) / (size / 2)
+    away = inside & (np.abs(s) < 0.8) & (np.abs(r) < 0.8)
+    truth = np.zeros_like(pos)
+    for nrm in np.unique(face_n[away], axis=0):
+        sel = away & (face_n == nrm).all(-1)
+        truth[sel] = normal(nrm, s[sel], r[sel])
+    errors = {}
+    for rays in ("mesh", "averaged"):
+        maps = bake(high, low, dataclasses.replace(config, ray_normals=rays))
+        assert maps.miss[inside].sum() == 0 and maps.info["settings"]["ray_normals"] == rays
+        errors[rays] = angle_deg(maps.normal_object[away], truth[away])
+        if rays == "mesh":
+            h = amp * np.sin(np.pi * (s + 1)) * np.sin(np.pi * (r + 1))
+            assert np.abs(maps.height[away] - h[away]).max() < 2e-4
+    assert away.sum() > 0.4 * inside.sum() and len(np.unique(face_n[away], axis=0)) == 6
+    assert errors["mesh"].max() <= 0.1, errors["mesh"].max()
+    assert np.percentile(errors["averaged"], 90) > 0.8, np.percentile(errors["averaged"], 90)
+
+
+def test_mesh_ray_normals_cast_a_miss_again_along_the_averaged_normal(device, monkeypatch):
+    """A box low over a rounded box high, rays reaching 0.05 inwards: near the edges a ray
+    square to the face passes the rounded edge by; with ray_normals="mesh" such a texel is cast
+    again along the averaged normal, so it finds exactly what the averaged bake finds there (and
+    the misses left are the averaged bake's own), where without the retry it stays a miss."""
+    import warpbump.baking.baker as baker
+
+    low, high = procedural.box(1.0), procedural.rounded_box(1.0, 0.2, 16)
+    config = BakeConfig(size=96, height=64, front=0.02, rear=0.05, padding=0, device=device)
+    averaged = bake(high, low, dataclasses.replace(config, ray_normals="averaged"))
+    mesh = bake(high, low, dataclasses.replace(config, ray_normals="mesh"))
+    plain = baker.normal_sources
+
+    def without_retry(*args, **kwargs):
+        sources = plain(*args, **kwargs)
+        sources.use_gap_normals = 0
+        return sources
+
+    monkeypatch.setattr(baker, "normal_sources", without_retry)
+    square = bake(high, low, dataclasses.replace(config, ray_normals="mesh"))
+    retried = square.miss & ~mesh.miss
+    assert retried.sum() > 100 and np.array_equal(mesh.miss, averaged.miss)
+    np.testing.assert_allclose(mesh.height[retried], averaged.height[retried], atol=1e-6)
+    np.testing.assert_allclose(mesh.normal_object[retried], averaged.normal_object[retried], atol=1e-5)
+
+
+@pytest.mark.parametrize("rays", ["averaged", "mesh", "cage"])
+def test_skew_map_is_the_angle_between_ray_and_shading_normal(device, rays):
+    """The skew map against a NumPy float64 oracle: per texel, the mean over its samples of the
+    angle between the ray direction (the interpolated averaged or file normal, or cage − low)
+    and the interpolated shading normal; on a hard-edged box the averaged rays lean up to 54.7°
+    (a cube corner's), the file's not at all."""
+    low, high = procedural.box(1.0), procedural.rounded_box(1.0, 0.2, 16)
+    cage = None
+    if rays == "cage":  # a cage grown along the averaged normals, twice as far at +x corners
+        grow = 0.05 * (1.0 + (low.positions[:, 0] > 0))
+        cage = low.replace(positions=low.positions + grow[:, None] * low.vertex_normals())
+    config = BakeConfig(size=48, height=32, samples=2, front=0.1, rear=0.1, device=device,
+                        ray_normals="mesh" if rays == "mesh" else "averaged", maps=("skew",))  # fmt: skip
+    maps = bake(high, low, config, cage=cage)
+    texels = atlas.rasterize_texels(low, 48, 32, samples=2, device=device)
+    f = np.maximum(texels.face, 0)
+    b = texels.bary.astype(np.float64)
+    w = np.stack([b[..., 0], b[..., 1], 1 - b[..., 0] - b[..., 1]], -1)[..., None]
+    direction = {"averaged": low.smooth_corner_normals(), "mesh": low.corner_normals}.get(rays)
+    if cage is not None:
+        direction = cage.corner_positions() - low.corner_positions()
+    angle = angle_deg((direction[f] * w).sum(-2), (low.corner_normals[f] * w).sum(-2))
+    inside = texels.face >= 0
+    count = inside.sum(-1)
+    expected = np.where(count > 0, np.where(inside, angle, 0).sum(-1) / np.maximum(count, 1), 0.0)
+    np.testing.assert_allclose(maps.skew, expected, atol=2e-3)
+    top = {"averaged": 54.74, "mesh": 0.0}.get(rays)
+    if top is not None:
+        assert abs(maps.info["skew_degrees"]["max"] - top) < 1.5

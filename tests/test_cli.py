@@ -122,6 +122,7 @@ def test_bake_writes_every_map(capsys, tmp_path, meshes):
         "coverage.png",
         "height.exr",
         "height_normalized.png",
+        "low_with_tangents.glb",
         "miss.png",
         "normal_object.png",
         "normal_tangent.png",
@@ -238,6 +239,14 @@ def test_bake_files_read_back_as_the_in_memory_bake(capsys, tmp_path, mirrored_p
     hit = np.isfinite(b.depth)
     assert hit.mean() > 0.3
     assert angle_deg(a.normal[hit], b.normal[hit]).max() < 2 * tol + 0.01
+    # the low mesh written beside the maps carries the maps' frame: shaded from its own TANGENT
+    # (mirrored chart included) it gives the picture of the OBJ with MikkTSpace's
+    glb = load_mesh(out / "low_with_tangents.glb")
+    assert glb.has_tangents and glb.n_faces == low.n_faces
+    assert info["tangents"] == {"basis": "mikktspace", "file_has_tangents": False}
+    c = Renderer(glb, back, device="cpu").render(cam, lights, cfg)
+    assert np.array_equal(np.isfinite(c.depth), hit)
+    assert angle_deg(c.normal[hit], a.normal[hit]).max() < 1e-3
 
 
 def angle_deg(a, b):
@@ -607,3 +616,117 @@ def test_bake_reads_a_y_up_low_and_records_it(capsys, tmp_path, meshes):
     info = json.loads((tmp_path / "b" / "bake.json").read_text())
     assert code == 0 and "warning" not in err and info["miss_percent"] == 0.0
     assert (info["low"]["up"], info["high"]["up"]) == ("y", "z")
+
+
+def test_a_glb_low_bakes_in_its_own_tangents_and_writes_them_back(capsys, tmp_path, mirrored_pair):
+    """load → bake → write → load: a Y-up GLB low whose TANGENT differs from MikkTSpace (7° on
+    every other face) bakes in the file's frame with a warning that says so, and the
+    low_with_tangents.glb written beside the maps holds the same tangents (to 1e-6), UVs and
+    positions, Y-up like its source; --tangents file on an OBJ is a one-line error."""
+    from test_mesh import _with_file_tangents
+
+    from warpbump.io.meshes import load_mesh
+
+    low = _with_file_tangents(load_mesh(mirrored_pair["low"]), 7.0)
+    glb = save_mesh(low, tmp_path / "low.glb", up="y")
+    argv = ["bake", "--high", mirrored_pair["high"], *ROUND_TRIP_ARGS, "--quiet"]
+    code, _, err = run(capsys, *argv, "--low", glb, "--low-up", "y", "--out", tmp_path / "maps")
+    assert code == 0 and "differ from MikkTSpace" in err and "follow the file's" in err
+    source = load_mesh(glb, up="y")
+    written = load_mesh(tmp_path / "maps" / "low_with_tangents.glb", up="y")
+    assert written.n_faces == source.n_faces
+    np.testing.assert_allclose(written.corner_tangents, source.corner_tangents, atol=1e-6)
+    np.testing.assert_allclose(written.corner_uvs, source.corner_uvs, atol=1e-6)
+    np.testing.assert_allclose(written.corner_positions(), source.corner_positions(), atol=1e-6)
+    info = json.loads((tmp_path / "maps" / "bake.json").read_text())
+    assert info["tangents"]["basis"] == "file" and info["tangents"]["file_vs_mikktspace"]["over_1deg"] > 0
+    code, out, _ = run(capsys, "info", glb, "--json")
+    frame = json.loads(out)["tangent_frame"]
+    assert (
+        frame["source"] == "file"
+        and frame["corners_off_mikktspace"] == info["tangents"]["file_vs_mikktspace"]["over_1deg"]
+    )
+    code, _, err = run(
+        capsys, *argv, "--low", mirrored_pair["low"], "--tangents", "file", "--out", tmp_path / "x"
+    )
+    assert_one_line_error(code, err, "carries no tangents", "--tangents mikktspace")
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize(("given", "expect"), [("90", "percent"), ("-0.005,0.004", "manual"), (None, "auto")])
+def test_height_range_sets_what_the_normalised_png_spans(capsys, tmp_path, meshes, given, expect):
+    """--height-range: the 16-bit PNG spans the central P % of the baked heights (or MIN,MAX, or
+    all of them), clips the rest, and says so in bake.json; read back without the EXR it gives
+    the clipped heights."""
+    from warpbump.io.maps import load_maps
+
+    out = tmp_path / "m"
+    argv = ["bake", "--high", meshes["high"], "--low", meshes["low"], "--out", out, "--size", 48, "--quiet"]
+    code, _, err = run(capsys, *argv, *([f"--height-range={given}"] if given else []))
+    assert code == 0, err
+    info = json.loads((out / "bake.json").read_text())
+    h = read_image(out / "height.exr").astype(np.float64)
+    baked = (read_image_raw(out / "coverage.png")[0] > 0) & (read_image_raw(out / "miss.png")[0] == 0)
+    meta = info["height_normalized"]
+    lo, hi = meta["min"], meta["max"]
+    if expect == "percent":
+        np.testing.assert_allclose([lo, hi], np.percentile(h[baked], [5, 95]), rtol=1e-6)
+        assert meta["range_setting"] == 90.0 and 0.0 < meta["clipped_percent"] <= 10.5
+    elif expect == "manual":
+        assert (lo, hi) == (-0.005, 0.004) and meta["range_setting"] == [-0.005, 0.004]
+    else:
+        assert [lo, hi] == info["height_range"] and meta["clipped_percent"] == 0.0
+    clipped = np.mean((h[baked] < lo) | (h[baked] > hi)) * 100
+    assert meta["clipped_percent"] == pytest.approx(clipped)
+    h01 = read_image(out / "height_normalized.png").astype(np.float64)
+    step = (hi - lo) / 65535
+    np.testing.assert_allclose(lo + (hi - lo) * h01[baked], np.clip(h[baked], lo, hi), atol=step)
+    (out / "height.exr").unlink()
+    info["files"].remove("height.exr")
+    (out / "bake.json").write_text(json.dumps(info))
+    back = load_maps(out)
+    heights = back.scale * (back.height - back.mid_level)
+    np.testing.assert_allclose(heights[baked], np.clip(h[baked], lo, hi), atol=step)
+
+
+def test_a_bad_height_range_is_a_one_line_error(capsys, tmp_path, meshes):
+    argv = ["bake", "--high", meshes["high"], "--low", meshes["low"], "--out", tmp_path / "m"]
+    code, _, err = run(capsys, *argv, "--height-range=0.01,-0.01")
+    assert_one_line_error(code, err, "height_range", "MIN < MAX")
+    assert not (tmp_path / "m").exists()
+
+
+@pytest.mark.parametrize("rays", ["averaged", "mesh"])
+def test_write_cage_writes_the_shells_the_search_distances_imply(capsys, tmp_path, rays):
+    """--write-cage FILE: the low box pushed out by --front (FILE) and in by --rear
+    (FILE_inner) along the ray normals, read back: closed envelopes of 8 welded corners along
+    averaged normals, faces parted at every hard edge (24 corners) along the file's; every
+    corner the given distance from its low corner along its ray normal."""
+    from warpbump.io.meshes import load_mesh
+
+    low = procedural.box(1.0)
+    low_path = save_mesh(low, tmp_path / "box.obj")
+    high_path = save_mesh(procedural.rounded_box(1.0, 0.2, 8), tmp_path / "high.ply")
+    cage = tmp_path / "cage.ply"
+    argv = ["bake", "--high", high_path, "--low", low_path, "--out", tmp_path / "m", "--size", 32]
+    code, out, err = run(
+        capsys, *argv, "--front", 0.04, "--rear", 0.07, "--ray-normals", rays, "--write-cage", cage, "--quiet"
+    )
+    assert code == 0 and "cage_inner.ply" in out, err
+    normals = low.smooth_corner_normals() if rays == "averaged" else low.corner_normals
+    for path, distance in ((cage, 0.04), (tmp_path / "cage_inner.ply", -0.07)):
+        shell = load_mesh(path)
+        assert shell.n_faces == low.n_faces and shell.n_vertices == (8 if rays == "averaged" else 24)
+        moved = shell.corner_positions() - low.corner_positions()
+        np.testing.assert_allclose(moved, distance * normals, atol=1e-6)
+
+
+def test_write_cage_refusals_leave_nothing_behind(capsys, tmp_path, meshes):
+    argv = ["bake", "--high", meshes["high"], "--low", meshes["low"], "--out", tmp_path / "m"]
+    code, _, err = run(capsys, *argv, "--write-cage", tmp_path / "c.png")
+    assert_one_line_error(code, err, "--write-cage", ".obj")
+    code, _, err = run(capsys, *argv, "--write-cage", tmp_path / "c.obj", "--cage", meshes["low"])
+    assert_one_line_error(code, err, "--write-cage", "--cage")
+    code, _, err = run(capsys, *argv, "--write-cage", tmp_path / "nope" / "c.obj")
+    assert_one_line_error(code, err, "does not exist")
+    assert not (tmp_path / "m").exists() and not list(tmp_path.glob("c*"))

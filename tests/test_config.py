@@ -27,6 +27,14 @@ from warpbump.types import GreenConvention, InputError, ShadingMode
         (lambda: BakeConfig(horizon_distance=0), "horizon_distance"),
         (lambda: BakeConfig(threads=0), "threads must be ≥ 1"),
         (lambda: BakeConfig(green="opengl"), "green must be one of gl, dx"),
+        (lambda: BakeConfig(height_range=0), "height_range must be"),
+        (lambda: BakeConfig(height_range="100.5"), "height_range must be"),
+        (lambda: BakeConfig(height_range="0.1,-0.1"), "MIN < MAX"),
+        (lambda: BakeConfig(height_range=(0.0, 1.0, 2.0)), "height_range must be"),
+        (lambda: BakeConfig(height_range="wide"), "height_range must be"),
+        (lambda: BakeConfig(height_range=True), "height_range must be"),
+        (lambda: BakeConfig(ray_normals="split"), "ray_normals must be one of averaged, mesh"),
+        (lambda: BakeConfig(tangent_basis="quads"), "tangent_basis must be one of auto, file"),
         (lambda: ShadeConfig(mode="cone"), "mode must be one of flat, smooth"),
         (lambda: ShadeConfig(steps_min=9, steps_max=8), "steps_min ≤ steps_max"),
         (lambda: ShadeConfig(horizon_soft=2.0), "horizon_soft must be ≤ 1.5708"),
@@ -40,6 +48,15 @@ from warpbump.types import GreenConvention, InputError, ShadingMode
 def test_bad_settings_are_refused_where_they_are_made(make, fragment):
     with pytest.raises(InputError, match=fragment.replace("(", r"\(").replace(")", r"\)")):
         make()
+
+
+def test_height_ranges_are_read_in_every_spelling():
+    """The CLI's strings and the scene's numbers and pairs give one canonical value."""
+    for given, canonical in [
+        ("auto", "auto"), (" auto ", "auto"), ("99.5", 99.5), (99.5, 99.5), (100, 100.0),
+        ("-0.05,0.07", (-0.05, 0.07)), ((-0.05, 0.07), (-0.05, 0.07)), ([-1, 2], (-1.0, 2.0)),
+    ]:  # fmt: skip
+        assert BakeConfig(height_range=given).height_range == canonical, given
 
 
 def test_closed_sets_are_normalised_to_their_members():

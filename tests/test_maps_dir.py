@@ -31,9 +31,11 @@ def test_a_save_writes_the_table_in_its_order_and_a_load_reads_it_back(tmp_path)
             expected += [f"{row.file}_0_3.exr", f"{row.file}_4_5.exr"]  # 6 directions: 4 + 2
         elif row.encoding == Encoding.SIGNED_DISTANCE:
             expected += [row.file, "height_normalized.png"]
+        elif row.encoding == Encoding.DEGREES:
+            expected += [row.file, row.file.replace(".exr", ".png")]
         else:
             expected.append(row.file)
-    assert written == [*expected, "bake.json"]
+    assert written == [*expected, "low_with_tangents.glb", "bake.json"]
     assert json.loads((tmp_path / "m" / "bake.json").read_text())["files"] == written
     back = load_maps(tmp_path / "m")
     for row in MAP_FILES:
@@ -41,3 +43,11 @@ def test_a_save_writes_the_table_in_its_order_and_a_load_reads_it_back(tmp_path)
             got, want = getattr(back, row.name.value), getattr(maps, row.name.value)
             assert np.degrees(np.arccos(np.clip((got * want).sum(-1), -1, 1))).max() < 0.05, row.name
     np.testing.assert_allclose(back.horizon, maps.horizon, atol=1e-6)
+    # the diagnostic maps no mode reads: in degrees, and their previews clipped at the top
+    from warpbump.io.images import read_image
+    from warpbump.io.maps import DEGREES_PREVIEW_MAX
+
+    skew = read_image(tmp_path / "m" / "skew.exr")
+    np.testing.assert_array_equal(skew, maps.skew)
+    preview = read_image(tmp_path / "m" / "skew.png")
+    np.testing.assert_allclose(preview, np.clip(maps.skew / DEGREES_PREVIEW_MAX, 0, 1), atol=0.5 / 255 + 1e-6)

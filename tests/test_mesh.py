@@ -282,3 +282,78 @@ def test_gltf_without_a_material_keeps_its_uvs(tmp_path, ext):
     stl = load_mesh(save_mesh(back, tmp_path / "box.stl"))
     bare = load_mesh(save_mesh(stl, tmp_path / f"bare.{ext}"))
     assert not bare.has_uvs
+
+
+# ----------------------------------------------------------------------------- glTF tangents
+def _with_file_tangents(mesh: Mesh, twist_degrees: float = 0.0) -> Mesh:
+    """`mesh` with tangents as a file would carry them: MikkTSpace's, every other face's turned
+    about the normal by `twist_degrees` (a frame computed before the quads were split differs
+    so), handedness kept."""
+    from warpbump.geometry.tangents import mikktspace_tangents
+
+    t = mikktspace_tangents(mesh).astype(np.float64)
+    n = mesh.shading_normals()
+    a = np.radians(twist_degrees) * (np.arange(mesh.n_faces) % 2)[:, None, None]
+    xyz = t[..., :3]
+    turned = xyz * np.cos(a) + np.cross(n, xyz) * np.sin(a)  # Rodrigues about n ⊥ t
+    return mesh.replace(corner_tangents=np.concatenate([turned, t[..., 3:]], axis=-1))
+
+
+@pytest.mark.parametrize("up", ["z", "y"])
+def test_glb_tangents_round_trip(tmp_path, up):
+    """TANGENT written and read back per corner to float32 precision, handedness (a mirrored
+    chart: w = −1) included, in either up axis; OBJ and PLY have no place for them."""
+    from subjects import mirrored_sphere
+
+    mesh = _with_file_tangents(mirrored_sphere(6, 12), 7.0)
+    assert (mesh.corner_tangents[..., 3] < 0).any() and (mesh.corner_tangents[..., 3] > 0).any()
+    back = load_mesh(save_mesh(mesh, tmp_path / "t.glb", up=up), up=up)
+    assert back.has_tangents and back.n_faces == mesh.n_faces
+    np.testing.assert_allclose(back.corner_positions(), mesh.corner_positions(), atol=1e-6)
+    np.testing.assert_allclose(back.corner_tangents, mesh.corner_tangents, atol=1e-6)
+    assert not load_mesh(save_mesh(mesh, tmp_path / "t.obj")).has_tangents
+
+
+def test_glb_tangents_follow_node_transforms(tmp_path):
+    """A glTF node's transform turns tangents as it turns the surface: the bitangent rebuilt from
+    the loaded frame (w·N × T) is the transformed bitangent of the file, also through a mirroring
+    transform (which flips the handedness)."""
+    import trimesh
+
+    from warpbump.geometry.tangents import bitangents
+    from warpbump.io.meshes import _glb_json, _glb_with_json, _rename_attribute, _to_trimesh
+
+    mesh = _with_file_tangents(procedural.uv_sphere(1.0, 6, 12))
+    b_file = bitangents(mesh.corner_normals, mesh.corner_tangents)
+    angle = np.radians(30)
+    turn = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
+    for linear in (2.0 * turn, turn @ np.diag([-1.0, 1.0, 1.0])):
+        transform = np.eye(4)
+        transform[:3, :3] = linear
+        scene = trimesh.Scene()
+        scene.add_geometry(_to_trimesh(mesh), transform=transform)
+        data = trimesh.exchange.gltf.export_glb(scene)
+        tree = _glb_json(data, "scene")
+        assert _rename_attribute(tree, "_TANGENT", "TANGENT")
+        path = tmp_path / "node.glb"
+        path.write_bytes(_glb_with_json(data, tree))
+        back = load_mesh(path)
+        assert back.has_tangents
+        # the faces keep their order; a mirroring transform may reverse a face's corners
+        expected = mesh.corner_positions() @ linear.T
+        got = back.corner_positions()
+        np.testing.assert_allclose(got.mean(axis=1), expected.mean(axis=1), atol=1e-5)
+        match = np.argmin(np.linalg.norm(got[:, :, None] - expected[:, None], axis=-1), axis=2)
+        b_expected = np.take_along_axis(b_file @ linear.T, match[..., None], axis=1)
+        b_expected /= np.linalg.norm(b_expected, axis=-1, keepdims=True)
+        b_back = bitangents(back.corner_normals, back.corner_tangents)
+        assert np.einsum("fki,fki->fk", b_back, b_expected).min() > 1 - 1e-6
+
+
+def test_replacing_uvs_or_normals_drops_file_tangents():
+    mesh = _with_file_tangents(procedural.uv_sphere(1.0, 4, 8))
+    assert mesh.replace(name="x").has_tangents
+    assert not mesh.replace(corner_uvs=mesh.corner_uvs * 0.5).has_tangents
+    assert not mesh.replace(corner_normals=mesh.smooth_corner_normals()).has_tangents
+    with pytest.raises(InputError, match="corner_tangents"):
+        Mesh(mesh.positions, mesh.faces, corner_tangents=np.zeros((mesh.n_faces, 3, 3)))

@@ -331,7 +331,7 @@ def test_mikktspace_on_all_degenerate_mesh_is_still_sane():
 
 # ========================================================================= averaged T/B/N
 @pytest.mark.parametrize("mirror", [False, True])
-@pytest.mark.parametrize("basis", list(TangentBasis))
+@pytest.mark.parametrize("basis", ["auto", "mikktspace", "averaged_tbn"])
 def test_affine_plane_tangent_is_dpdu(basis, mirror):
     """On a tilted plane with an affine UV map both bases give the analytic dP/du, w = det sign."""
     uv, faces = grid(5, 4)

@@ -82,8 +82,9 @@ def test_values_are_the_names_users_write():
         "coverage",
         "miss",
         "horizon",
+        "skew",
     )
-    assert set(types.DEFAULT_MAPS) == set(types.values(MapName)) - {"horizon"}
+    assert set(types.DEFAULT_MAPS) == set(types.values(MapName)) - {"horizon", "skew"}
     assert BakePolicy.NEAREST == "nearest"  # str enums compare equal to what a scene says
     assert kernel_id(BakePolicyId, BakePolicy("nearest")) == 0
 

@@ -30,6 +30,7 @@ from .types import (
     InputError,
     Interpolation,
     MapName,
+    RayNormals,
     SearchBase,
     ShadingMode,
     Shadows,
@@ -58,6 +59,35 @@ class Kind(str, enum.Enum):
     """Texels ≥ 0, or "full" (stored as None: the whole image)."""
     COLOR = "color"
     """Linear RGB, three numbers ≥ 0."""
+    HEIGHT_RANGE = "height_range"
+    """"auto", a percentage P in (0, 100], or MIN,MAX (`height_range_value`)."""
+
+
+def height_range_value(value) -> str | float | tuple[float, float]:
+    """The canonical form of a height range (`BakeConfig.height_range`): ``"auto"``; a
+    percentage P in (0, 100] (a number, or a string holding one); or (MIN, MAX) with MIN < MAX
+    (a pair, or the string "MIN,MAX"). Raises InputError for anything else."""
+    text = value.strip() if isinstance(value, str) else None
+    if text == "auto":
+        return "auto"
+    try:
+        if text is not None:
+            parts = [float(v) for v in text.split(",")]
+            value = parts[0] if len(parts) == 1 else tuple(parts)
+        if isinstance(value, bool):
+            raise ValueError
+        if isinstance(value, numbers.Real):
+            if math.isfinite(value) and 0.0 < value <= 100.0:
+                return float(value)
+        elif len(value) == 2:
+            lo, hi = (float(v) for v in value)
+            if math.isfinite(lo) and math.isfinite(hi) and lo < hi:
+                return (lo, hi)
+    except (TypeError, ValueError):
+        pass
+    raise InputError(
+        f'height_range must be "auto", a percentage in (0, 100] or MIN,MAX with MIN < MAX, got {value!r}'
+    )
 
 
 @dataclass(frozen=True)
@@ -133,6 +163,8 @@ def _check(config) -> None:
         if s.closed_set is not None:
             if value not in values(s.closed_set):
                 raise InputError(f"{f.name} must be one of {', '.join(values(s.closed_set))}, got {value!r}")
+        elif s.kind == Kind.HEIGHT_RANGE:
+            height_range_value(value)
         elif s.kind == Kind.COLOR:
             v = np.asarray(value, dtype=np.float64)
             if v.shape != (3,) or not np.all(np.isfinite(v)) or (v < 0).any():
@@ -154,6 +186,8 @@ def _normalise(config) -> None:
         value = getattr(config, f.name)
         if isinstance(f.default, enum.Enum) and value is not None and not isinstance(value, type(f.default)):
             object.__setattr__(config, f.name, type(f.default)(value))
+        elif f.setting.kind == Kind.HEIGHT_RANGE:
+            object.__setattr__(config, f.name, height_range_value(value))
 
 
 def _check_number(name: str, value, s: Setting, *, integer: bool) -> None:
@@ -208,6 +242,12 @@ class BakeConfig:
     policy: str = setting(
         "nearest", "which hit: nearest the low surface, or outermost", closed_set=BakePolicy
     )
+    ray_normals: RayNormals = setting(
+        RayNormals.AVERAGED,
+        "the rays' direction: averaged = the low mesh's smoothed normals (no gaps at hard edges); "
+        "mesh = its file's normals, square to each face, retried along the averaged one on a miss",
+        closed_set=RayNormals,
+    )
     ignore_backfaces: bool = setting(False, "skip high faces that face away from the low normal")
     closest_if_miss: bool = setting(False, "where every ray misses, use the closest high point")
     high_normals: str = setting("auto", "auto: the file's normals, else smooth", closed_set=HighNormals)
@@ -219,7 +259,19 @@ class BakeConfig:
         GreenConvention.GL, "normal-map green convention", closed_set=GreenConvention, flag=None
     )
     tangent_basis: TangentBasis = setting(
-        TangentBasis.MIKKTSPACE, "the low mesh's tangent frame", closed_set=TangentBasis, flag=None
+        TangentBasis.AUTO,
+        "the low mesh's tangent frame: auto = the file's tangents (glTF TANGENT) when it has them, "
+        "else MikkTSpace",
+        closed_set=TangentBasis,
+        flag="--tangents",
+    )
+    height_range: str | float | tuple[float, float] = setting(
+        "auto",
+        "heights the normalised height PNG spans: auto = all of them; P = the central P % of the "
+        "baked texels' heights (outliers clipped); MIN,MAX in mesh units (write a negative MIN as "
+        "--height-range=MIN,MAX)",
+        kind=Kind.HEIGHT_RANGE,
+        metavar="auto|P|MIN,MAX",
     )
     auto_uv: bool = setting(False, "unwrap a low mesh without UVs (xatlas) instead of refusing")
     horizon_directions: int = setting(8, "azimuths of the horizon map", lo=1, hi=64, flag=None)

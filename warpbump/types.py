@@ -48,6 +48,11 @@ class BorderMode(str, enum.Enum):
 class TangentBasis(str, enum.Enum):
     """Which tangent frame construction to use."""
 
+    AUTO = "auto"
+    """The file's own tangents when the mesh carries them (glTF ``TANGENT``), else MikkTSpace:
+    what glTF asks viewers to do, so maps follow the frame that travels with the mesh."""
+    FILE = "file"
+    """The file's own tangents; a mesh without them is an error."""
     MIKKTSPACE = "mikktspace"
     """Mikkelsen's MikkTSpace (the default of Blender, Substance, xNormal, Unreal, glTF)."""
     AVERAGED_TBN = "averaged_tbn"
@@ -181,10 +186,11 @@ class MapName(str, enum.Enum):
     COVERAGE = "coverage"
     MISS = "miss"
     HORIZON = "horizon"
+    SKEW = "skew"
 
 
 DEFAULT_MAPS: tuple[str, ...] = ("normal_tangent", "normal_object", "height", "coverage", "miss")
-"""The maps a bake produces unless asked otherwise: all but the horizon map."""
+"""The maps a bake produces unless asked otherwise: all but the horizon and skew maps."""
 
 
 @dataclass(frozen=True)
@@ -238,6 +244,19 @@ class BakePolicy(str, enum.Enum):
 
 
 BakePolicyId = _kernel_twin("BakePolicyId", BakePolicy, "`BakePolicy` ids of `kernels.bake`.")
+
+
+class RayNormals(str, enum.Enum):
+    """Which normals of the low mesh the bake's rays follow."""
+
+    AVERAGED = "averaged"
+    """The low mesh's smoothed (angle-weighted vertex) normals, whatever its file's: one
+    continuous envelope, no gaps at hard edges (Substance's Average Normals, Toolbag's Smooth
+    Cage); detail near a hard edge is projected at a slant."""
+    MESH = "mesh"
+    """The file's own normals, split at hard edges (Blender without a cage, xNormal's exported
+    normals): rays stand square on every flat face. Where a ray finds nothing (the gap a
+    diverging pair of normals opens at a convex edge) it is cast again along the averaged normal."""
 
 
 class HighNormals(str, enum.Enum):

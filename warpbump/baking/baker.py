@@ -31,7 +31,7 @@ import warp as wp
 from ..config import BakeConfig
 from ..geometry.atlas import UVRasterizer, ensure_uvs
 from ..geometry.mesh import Mesh
-from ..geometry.tangents import compute_tangents
+from ..geometry.tangents import compute_tangents, file_tangent_disagreement, resolved_basis
 from ..kernels import bake as bake_kernels
 from ..kernels import raster
 from ..runtime.device import build_mesh, resolve_device
@@ -42,6 +42,7 @@ from ..types import (
     GreenConvention,
     HighNormals,
     InputError,
+    RayNormals,
     TangentBasis,
     kernel_id,
 )
@@ -81,9 +82,14 @@ class MapSet:
         miss: (H, W) bool, covered texels whose rays all missed (and had no fallback).
         fallback: (H, W) bool, texels that used the closest-point fallback.
         horizon: (H, W, K) horizon elevation angles in radians (K directions) or None.
+        skew: (H, W) degrees between each texel's ray direction and the low mesh's shading
+            normal (the slant its detail is projected at; `ray_normals` decides it), or None.
         info: settings, ranges, statistics and timings (the JSON sidecar).
         unwrapped_low: the low mesh with the UV atlas the maps were baked in, when the bake made
             that atlas (`auto_uv`); None when the low mesh brought its own UVs.
+        low_with_tangents: the low mesh as the maps were baked on it: its UVs, the frame normals
+            and the tangents of the tangent-space map (`Mesh.corner_tangents`), so the maps and
+            their frame can travel together (`io.maps.save_maps` writes it as a GLB).
     """
 
     normal_tangent: np.ndarray | None
@@ -93,8 +99,10 @@ class MapSet:
     miss: np.ndarray
     fallback: np.ndarray
     horizon: np.ndarray | None = None
+    skew: np.ndarray | None = None
     info: dict = field(default_factory=dict)
     unwrapped_low: Mesh | None = None
+    low_with_tangents: Mesh | None = None
 
 
 ProgressCallback = Callable[[int, int], None]
@@ -125,6 +133,7 @@ def bake(
     width, height = config.size, config.height or config.size
     front, rear = _search_distances(low, config)
     maps = _check_config(config, cage, low)
+    basis = resolved_basis(low, config.tangent_basis)  # a refusal before any work
     dev = resolve_device(config.device)
     _check_memory(width, height, config.samples, dev)
     # Compile (or load from the kernel cache) before the clock starts: throughput numbers should
@@ -135,7 +144,8 @@ def bake(
     t_compile = time.perf_counter() - t_compile
     t_start = time.perf_counter()
 
-    low_arrays = _low_arrays(low, cage, config, dev)
+    tangents = compute_tangents(low, basis)
+    low_arrays = _low_arrays(low, cage, tangents, dev, ray_normals=RayNormals(config.ray_normals))
     high_bvh = high_mesh_bvh(high, config, dev)
     high_normals = _high_normals(high, config.high_normals)
     high_normals_wp = upload(high_normals.reshape(-1, 3), wp.vec3, dev)
@@ -214,9 +224,17 @@ def bake(
     t_texels = t_trace - t_texels
 
     result, rays = _finish(out, low, config, maps, front, rear, width, height, dev)
+    if "skew" in maps:
+        directions = low_arrays["ray_normals"]
+        if cage is not None:  # rays from the cage point to the low point: outwards, cage − low
+            outwards = (cage.corner_positions() - low.corner_positions()).reshape(-1, 3)
+            directions = wp.array(outwards.astype(np.float32), dtype=wp.vec3, device=dev)
+        result.skew = ray_skew_map(uv_layout, directions, low_arrays["frame_normals"], height, dev)
+        result.info["skew_degrees"] = _skew_statistics(result.skew, result.coverage)
     result.info["uv_layout"] = _uv_layout(low, atlas_info, dev)
     if atlas_info.source == "xatlas":
         result.unwrapped_low = low
+    result.low_with_tangents = low.replace(corner_normals=low.shading_normals(), corner_tangents=tangents)
     t_end = time.perf_counter()
     seconds = {
         "total": t_end - t_start,
@@ -228,7 +246,8 @@ def bake(
     }
     result.info.update(
         {
-            "settings": _settings(config, front, rear, maps, cage is not None),
+            "settings": _settings(config, front, rear, maps, cage is not None, basis),
+            "tangents": _tangent_record(low, basis),
             "low": {
                 "name": low.name,
                 "up": low.metadata.get("up", "z"),  # the file's up axis (turned Z-up on reading)
@@ -356,9 +375,12 @@ def _one_ray_per_thread(config: BakeConfig, cage: Mesh | None) -> bool:
 
 
 # ------------------------------------------------------------------------------ inputs
-def _low_arrays(low: Mesh, cage: Mesh | None, config: BakeConfig, dev) -> dict[str, wp.array]:
-    """Per-corner device arrays of the low mesh (flattened 3·face + corner)."""
-    tangents = compute_tangents(low, config.tangent_basis)
+def _low_arrays(
+    low: Mesh, cage: Mesh | None, tangents: np.ndarray, dev, *, ray_normals: RayNormals = RayNormals.AVERAGED
+) -> dict[str, wp.array]:
+    """Per-corner device arrays of the low mesh (flattened 3·face + corner); `tangents` (F, 3, 4)
+    the frame's (`compute_tangents`). ``gap_normals`` is ``ray_normals`` itself unless the rays
+    follow the file's normals (`RayNormals.MESH`), where it holds the averaged ones."""
 
     def corner(a: np.ndarray, dtype) -> wp.array:
         return wp.array(
@@ -366,10 +388,15 @@ def _low_arrays(low: Mesh, cage: Mesh | None, config: BakeConfig, dev) -> dict[s
         )
 
     cage_pos = cage.corner_positions() if cage is not None else np.zeros((1, 3, 3))
+    # by default rays follow the averaged normal, so that hard edges of the low mesh leave no gaps …
+    averaged = corner(low.smooth_corner_normals(), wp.vec3)
+    along = averaged
+    if ray_normals is RayNormals.MESH and low.has_normals:  # … or the file's, square to each face
+        along = corner(low.corner_normals, wp.vec3)
     return {
         "positions": corner(low.corner_positions(), wp.vec3),
-        # rays follow the averaged normal so hard edges of the low mesh leave no gaps …
-        "ray_normals": corner(low.smooth_corner_normals(), wp.vec3),
+        "ray_normals": along,
+        "gap_normals": averaged,
         # … while the tangent frame is the one the shader will use (file normals if any)
         "frame_normals": corner(low.shading_normals(), wp.vec3),
         "tangents": corner(tangents, wp.vec4),
@@ -403,6 +430,37 @@ def _flat_where_empty(normals: np.ndarray | None) -> np.ndarray | None:
     empty = ~np.any(normals != 0.0, axis=-1)
     normals[empty] = (0.0, 0.0, 1.0)
     return normals
+
+
+def ray_skew_map(uv_layout, directions: wp.array, frame_normals: wp.array, height: int, dev) -> np.ndarray:
+    """(H, W) float32 degrees between the bake's ray direction (interpolated from the flattened
+    per-corner `directions`) and the low mesh's shading normal (`frame_normals`) at each texel
+    (`kernels.bake.ray_skew_kernel`, over its N×N samples)."""
+    texels = uv_layout.allocate(height)
+    uv_layout.rasterize_rows(0, height, texels)
+    skew = wp.empty((height, uv_layout.width), dtype=float, device=dev)
+    wp.launch(
+        bake_kernels.ray_skew_kernel,
+        dim=(height, uv_layout.width),
+        inputs=[texels["face"], texels["bary"], directions, frame_normals],
+        outputs=[skew],
+        device=dev,
+    )
+    return download(skew)
+
+
+def _skew_statistics(skew: np.ndarray, coverage: np.ndarray) -> dict:
+    """bake.json's ``skew_degrees``: the mean, 99th percentile and largest skew over the texels
+    inside a face, and the share of them over 5°."""
+    inside = skew[coverage == 1].astype(np.float64)
+    if not len(inside):
+        return {"mean": 0.0, "p99": 0.0, "max": 0.0, "over_5deg_percent": 0.0}
+    return {
+        "mean": float(inside.mean()),
+        "p99": float(np.percentile(inside, 99)),
+        "max": float(inside.max()),
+        "over_5deg_percent": float(100.0 * np.mean(inside > 5.0)),
+    }
 
 
 # the resolution at which a bake looks for overlapping UV shells (a property of the layout, not
@@ -500,6 +558,20 @@ def bake_warnings(info: dict) -> list[str]:
             "of the lowest-numbered face over it, and the other faces read it too (`warpbump info` "
             "lists the pairs)"
         )
+    check = info.get("tangents", {}).get("file_vs_mikktspace")
+    if check and check["over_1deg"] > 0:
+        used = info["tangents"]["basis"]
+        warnings.append(
+            f"the low mesh's own tangents differ from MikkTSpace's by more than 1° at "
+            f"{check['over_1deg']} of {check['corners']} corners (up to {check['max_degrees']:.1f}°; "
+            "quads triangulated after the tangents were computed do this): the maps follow "
+            + (
+                "the file's, as glTF viewers will (--tangents mikktspace for MikkTSpace's)"
+                if used == "file"
+                else "MikkTSpace's; viewers that use the file's tangents will decode them "
+                "in another frame (--tangents file follows the file)"
+            )
+        )
     if uv.get("faces_outside_unit_square", 0) > 0:
         n = uv["faces_outside_unit_square"]
         warnings.append(
@@ -558,6 +630,11 @@ def _finish(out, low, config, maps, front, rear, width, height, dev) -> tuple[Ma
         "search": {"front": front, "rear": rear},
         "download_seconds": t_download,
     }
+    if height_map is not None:
+        baked = (coverage > 0) & ~miss
+        info["height_normalized_range"] = normalized_height_range(
+            height_map, baked, config.height_range, info["height_range"]
+        )
     horizon = None
     if "horizon" in maps:
         from .horizon import mesh_horizon_map
@@ -583,7 +660,30 @@ def _finish(out, low, config, maps, front, rear, width, height, dev) -> tuple[Ma
     return result, rays
 
 
-def _settings(config: BakeConfig, front: float, rear: float, maps, has_cage: bool) -> dict:
+def normalized_height_range(height: np.ndarray, baked: np.ndarray, setting, full: list[float]) -> dict:
+    """The range the normalised height PNG spans (`BakeConfig.height_range`), recorded in
+    bake.json: ``setting`` as given, ``min``/``max`` in mesh units and ``clipped_percent``, the
+    share of the baked texels (`baked`, (H, W) bool) whose height lies outside it. "auto" spans
+    `full` (the bake's own min and max); a percentage P the central P % of the baked heights
+    ((100 − P)/2 % cut at either end); a pair is taken as it is."""
+    values = height[baked].astype(np.float64)
+    if setting == "auto" or not len(values):
+        lo, hi = full
+    elif isinstance(setting, float):
+        cut = (100.0 - setting) / 2.0
+        lo, hi = (float(v) for v in np.percentile(values, [cut, 100.0 - cut]))
+    else:
+        lo, hi = setting
+    clipped = np.count_nonzero((values < lo) | (values > hi))
+    return {
+        "setting": list(setting) if isinstance(setting, tuple) else setting,
+        "min": float(lo),
+        "max": float(hi),
+        "clipped_percent": 100.0 * clipped / max(len(values), 1),
+    }
+
+
+def _settings(config: BakeConfig, front: float, rear: float, maps, has_cage: bool, basis) -> dict:
     settings = asdict(config)
     settings.update(
         front=front,
@@ -591,6 +691,15 @@ def _settings(config: BakeConfig, front: float, rear: float, maps, has_cage: boo
         maps=list(maps),
         cage=has_cage,
         green=GreenConvention(config.green).value,
-        tangent_basis=TangentBasis(config.tangent_basis).value,
+        tangent_basis=TangentBasis(basis).value,  # "auto" resolved: what the maps were baked in
     )
     return settings
+
+
+def _tangent_record(low: Mesh, basis: TangentBasis) -> dict:
+    """bake.json's ``tangents``: the basis used, whether the file had tangents, and how they
+    compare with MikkTSpace (`file_tangent_disagreement`) when it did."""
+    record = {"basis": TangentBasis(basis).value, "file_has_tangents": low.has_tangents}
+    if low.has_tangents:
+        record["file_vs_mikktspace"] = file_tangent_disagreement(low)
+    return record

@@ -312,6 +312,8 @@ def normal_sources(
     and its per-corner normals."""
     src = bake_kernels.NormalSources()
     src.ray_normals = low_arrays["ray_normals"]
+    src.gap_normals = low_arrays["gap_normals"]
+    src.use_gap_normals = int(low_arrays["gap_normals"] is not low_arrays["ray_normals"])
     src.frame_normals = low_arrays["frame_normals"]
     src.low_tangents = low_arrays["tangents"]
     src.high = high_bvh.id

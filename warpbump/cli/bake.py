@@ -41,6 +41,13 @@ def add_parser(sub) -> None:
         default=None,
         help="cage mesh with the low mesh's topology: rays go from the cage towards the low surface",
     )
+    bk.add_argument(
+        "--write-cage",
+        default=None,
+        metavar="FILE",
+        help="also write the cage the search distances imply: the low mesh pushed out by --front "
+        "along the ray normals to FILE, and in by --rear to FILE's stem + _inner (any mesh format)",
+    )
     add_up_flag(bk, "--high-up", "high")
     add_up_flag(bk, "--low-up", "low (and cage)")
     add_setting_flags(bk, BakeConfig)
@@ -64,6 +71,17 @@ def cmd_bake(args: argparse.Namespace) -> int:
         raise InputError("--horizon-distance applies to the horizon map: add --maps ... horizon")
     config = BakeConfig(**given, green=GreenConvention(args.green))
     out = check_output_directory(args.out)  # before the bake, not after it
+    cage_paths = None
+    if args.write_cage:
+        from ..baking.cage import inner_cage_path
+        from ..io.files import check_output_file
+        from ..io.meshes import MESH_EXTENSIONS
+
+        if args.cage:
+            raise InputError("--write-cage writes the cage --front/--rear imply; with --cage there is none")
+        cage_paths = [check_output_file(args.write_cage), inner_cage_path(args.write_cage)]
+        if cage_paths[0].suffix.lower() not in MESH_EXTENSIONS:
+            raise InputError(f"--write-cage {args.write_cage}: use one of {', '.join(MESH_EXTENSIONS)}")
     high = load_mesh(args.high, up=args.high_up)
     low = load_mesh(args.low, up=args.low_up)
     cage = load_mesh(args.cage, up=args.low_up) if args.cage else None
@@ -79,8 +97,26 @@ def cmd_bake(args: argparse.Namespace) -> int:
         f"({i['mrays_per_second']:.2f} Mrays/s over its {i['seconds']['texels']:.2f} s of tracing) "
         f"on {i['device']} ({i['device_name']})"
     )
+    normalized = i.get("height_normalized_range")
+    if normalized is not None and normalized["setting"] != "auto":
+        print(
+            f"height_normalized.png spans {normalized['min']:.6g} … {normalized['max']:.6g} "
+            f"(--height-range {normalized['setting']}); {normalized['clipped_percent']:.2f}% of "
+            "the baked texels lie outside it and are clipped there (height.exr keeps them)"
+        )
     if maps.unwrapped_low is not None:
         print(f"{out / 'low_unwrapped.obj'}: the low mesh with the xatlas UV atlas these maps use")
+    if cage_paths is not None:
+        from ..baking.cage import implied_cage
+        from ..io.meshes import save_meshes
+
+        search = i["search"]
+        shells = implied_cage(maps.low_with_tangents, search["front"], search["rear"], config.ray_normals)
+        save_meshes(list(zip(shells, cage_paths, strict=True)), up=low.metadata.get("up", "z"))
+        print(
+            f"{cage_paths[0]}, {cage_paths[1]}: the cage, the low mesh {search['front']:.6g} out and "
+            f"{search['rear']:.6g} in along the ray normals ({config.ray_normals.value})"
+        )
     for warning in i["warnings"]:
         print(f"warpbump bake: warning: {warning}", file=sys.stderr)
     return 0

@@ -58,7 +58,14 @@ def describe_mesh(
     if info.xatlas_utilization is not None:
         report["uv"]["xatlas_utilisation"] = info.xatlas_utilization
     frame = tangents.compute_tangents(mesh)
-    report["tangent_frame"] = tangents.tangent_frame_problems(mesh, frame)
+    report["tangent_frame"] = {
+        "source": tangents.resolved_basis(mesh).value,
+        **tangents.tangent_frame_problems(mesh, frame),
+    }
+    check = tangents.file_tangent_disagreement(mesh)
+    if check is not None:
+        report["tangent_frame"]["corners_off_mikktspace"] = check["over_1deg"]
+        report["tangent_frame"]["max_degrees_off_mikktspace"] = round(check["max_degrees"], 3)
     return report
 
 

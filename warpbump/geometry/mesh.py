@@ -8,7 +8,10 @@ A `Mesh` keeps what baking and shading need and what generic mesh containers ten
 * ``corner_uvs`` (F, 3, 2) float64 and ``corner_normals`` (F, 3, 3) float64: one value per face
   corner, so UV seams (one position, two UVs) and hard edges (one position, two normals) survive;
 * ``face_polygons`` (F,) int64: the index of the source polygon each triangle came from, which
-  records the triangulation of quads and n-gons.
+  records the triangulation of quads and n-gons;
+* ``corner_tangents`` (F, 3, 4) float64 or None: tangents the file carried (glTF ``TANGENT``),
+  unit xyz along +u and the handedness w = ±1 (B = w·N × T), per corner like the normals. They
+  describe one UV layout and one set of normals: `Mesh.replace` drops them when either changes.
 
 UVs follow the OBJ/Blender convention: (0, 0) is the bottom-left of the texture, v points up.
 Construction validates hard errors (shapes, NaN/inf, index ranges, emptiness) and raises
@@ -36,6 +39,7 @@ class Mesh:
     face_polygons: np.ndarray | None = None
     name: str = "mesh"
     metadata: dict = field(default_factory=dict)
+    corner_tangents: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.positions = np.ascontiguousarray(self.positions, dtype=np.float64)
@@ -79,6 +83,15 @@ class Mesh:
             self.face_polygons = np.ascontiguousarray(self.face_polygons, dtype=np.int64)
             if self.face_polygons.shape != (n,):
                 raise InputError(f"{where}: face_polygons must have shape ({n},)")
+        if self.corner_tangents is not None:
+            t = np.asarray(self.corner_tangents, dtype=np.float64)
+            if t.shape != (n, 3, 4):
+                raise InputError(f"{where}: corner_tangents must have shape ({n}, 3, 4), got {t.shape}")
+            if not np.isfinite(t).all():
+                raise InputError(f"{where}: some tangents are NaN or infinite")
+            # the handedness is a sign: files store ±1, but a w of 0 (seen in the wild) means +1
+            sign = np.where(t[..., 3:] < 0.0, -1.0, 1.0)
+            self.corner_tangents = np.ascontiguousarray(np.concatenate([_normalize(t[..., :3]), sign], -1))
 
     # ------------------------------------------------------------------ basic properties
     @property
@@ -101,6 +114,10 @@ class Mesh:
     def has_normals(self) -> bool:
         return self.corner_normals is not None
 
+    @property
+    def has_tangents(self) -> bool:
+        return self.corner_tangents is not None
+
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned bounds (min (3,), max (3,)) of the referenced vertices, object space."""
         used = np.zeros(len(self.positions), dtype=bool)
@@ -118,7 +135,11 @@ class Mesh:
         return self.positions[self.faces]
 
     def replace(self, **changes) -> Mesh:
-        """A copy with some fields replaced (validated again)."""
+        """A copy with some fields replaced (validated again). The file's tangents belong to its
+        positions, faces, UVs and normals: changing any of those drops them, unless the change
+        gives ``corner_tangents`` too."""
+        if "corner_tangents" not in changes and _TANGENT_INPUTS & changes.keys():
+            changes["corner_tangents"] = None
         return dataclasses.replace(self, **changes)
 
     # ------------------------------------------------------------------ derived geometry
@@ -196,6 +217,9 @@ class Mesh:
             mirrored_uv_faces=mirrored,
             unused_vertices=int(np.count_nonzero(~used)),
         )
+
+
+_TANGENT_INPUTS = frozenset({"positions", "faces", "corner_uvs", "corner_normals"})
 
 
 @dataclass(frozen=True)

@@ -59,9 +59,9 @@ class DeviceSurface:
     ``struct``, the `kernels.onmesh.Surface` that points at it. Keep this object alive while a
     kernel uses the struct: it owns the arrays. `smooth_base`: the height fields the kernels get
     with it are measured from the mesh's smooth base (`warpbump.baking.smooth_base`), not from
-    its faces."""
+    its faces. `tangent_basis`: the frame of the tangent-space maps (`compute_tangents`)."""
 
-    def __init__(self, mesh: Mesh, device, *, smooth_base: bool = True):
+    def __init__(self, mesh: Mesh, device, *, smooth_base: bool = True, tangent_basis="auto"):
         uv = mesh.require_uvs()
         self.points = wp.array(mesh.positions.astype(np.float32), dtype=wp.vec3, device=device)
         self.indices = wp.array(mesh.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=device)
@@ -73,7 +73,8 @@ class DeviceSurface:
         s.normals = wp.array(
             mesh.shading_normals().reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=device
         )
-        s.tangents = wp.array(compute_tangents(mesh).reshape(-1, 4), dtype=wp.vec4, device=device)
+        tangents = compute_tangents(mesh, tangent_basis)
+        s.tangents = wp.array(tangents.reshape(-1, 4), dtype=wp.vec4, device=device)
         s.face_pu = wp.array(pu.astype(np.float32), dtype=wp.vec3, device=device)
         s.face_pv = wp.array(pv.astype(np.float32), dtype=wp.vec3, device=device)
         s.neighbors = wp.array(face_neighbors(mesh), dtype=wp.vec3i, device=device)

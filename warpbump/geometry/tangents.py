@@ -29,7 +29,9 @@ __all__ = [
     "averaged_tbn_tangents",
     "bitangents",
     "compute_tangents",
+    "file_tangent_disagreement",
     "mikktspace_tangents",
+    "resolved_basis",
     "tangent_frame_problems",
 ]
 
@@ -42,26 +44,67 @@ _GRID_CELLS = 2048
 
 
 # ================================================================================== public API
-def compute_tangents(mesh: Mesh, basis: TangentBasis | str = TangentBasis.MIKKTSPACE) -> np.ndarray:
+def compute_tangents(mesh: Mesh, basis: TangentBasis | str = TangentBasis.AUTO) -> np.ndarray:
     """Per-corner tangents (F, 3, 4) float32 (unit xyz, sign w = ±1) in the chosen basis.
 
     Args:
         mesh: a triangle mesh with UVs; its `Mesh.shading_normals` are the frame normals.
-        basis: ``"mikktspace"`` (default; what Blender, Substance, xNormal, Unreal and glTF
-            expect) or ``"averaged_tbn"`` (`averaged_tbn_tangents`).
+        basis: ``"auto"`` (default: the file's tangents when the mesh has them, else
+            MikkTSpace), ``"file"``, ``"mikktspace"`` (what Blender, Substance, xNormal, Unreal
+            and glTF compute) or ``"averaged_tbn"`` (`averaged_tbn_tangents`).
 
     Raises:
-        InputError: the mesh has no UVs, or `basis` names no known construction.
+        InputError: the mesh has no UVs, `basis` names no known construction, or it is
+            ``"file"`` and the mesh carries no tangents.
     """
     mesh.require_uvs()
+    basis = resolved_basis(mesh, basis)
+    if basis is TangentBasis.FILE:
+        return mesh.corner_tangents.astype(np.float32)
+    if basis is TangentBasis.MIKKTSPACE:
+        return mikktspace_tangents(mesh)
+    return averaged_tbn_tangents(mesh)
+
+
+def resolved_basis(mesh: Mesh, basis: TangentBasis | str = TangentBasis.AUTO) -> TangentBasis:
+    """The construction `compute_tangents` uses for `mesh`: ``auto`` resolved to ``file`` or
+    ``mikktspace``; raises InputError for an unknown name or ``file`` on a mesh without tangents."""
     try:
         basis = TangentBasis(basis)
     except ValueError:
         names = ", ".join(b.value for b in TangentBasis)
         raise InputError(f"unknown tangent basis {basis!r}; choose one of: {names}") from None
-    if basis is TangentBasis.MIKKTSPACE:
-        return mikktspace_tangents(mesh)
-    return averaged_tbn_tangents(mesh)
+    if basis is TangentBasis.AUTO:
+        return TangentBasis.FILE if mesh.has_tangents else TangentBasis.MIKKTSPACE
+    if basis is TangentBasis.FILE and not mesh.has_tangents:
+        raise InputError(
+            f"mesh {mesh.name!r} carries no tangents (only glTF/GLB files with a TANGENT attribute "
+            "do): use --tangents mikktspace"
+        )
+    return basis
+
+
+TANGENT_AGREEMENT_DEGREES = 1.0
+"""A file tangent further than this from MikkTSpace's (or of the other handedness) counts as a
+disagreement worth a warning: Blender's own triangle exports agree to ~0.01°."""
+
+
+def file_tangent_disagreement(mesh: Mesh) -> dict | None:
+    """How the file's tangents compare with MikkTSpace on the same UVs and normals, or None for a
+    mesh without tangents: ``corners``, ``over_1deg`` (corners whose tangent direction differs
+    by more than `TANGENT_AGREEMENT_DEGREES`, or whose handedness differs), ``max_degrees``."""
+    if not mesh.has_tangents:
+        return None
+    ours = mikktspace_tangents(mesh).astype(np.float64).reshape(-1, 4)
+    theirs = mesh.corner_tangents.reshape(-1, 4)
+    cos = np.clip(np.einsum("ij,ij->i", ours[:, :3], theirs[:, :3]), -1.0, 1.0)
+    degrees = np.degrees(np.arccos(cos))
+    bad = (degrees > TANGENT_AGREEMENT_DEGREES) | (np.sign(ours[:, 3]) != np.sign(theirs[:, 3]))
+    return {
+        "corners": len(degrees),
+        "over_1deg": int(np.count_nonzero(bad)),
+        "max_degrees": float(degrees.max()),
+    }
 
 
 def mikktspace_tangents(mesh: Mesh) -> np.ndarray:

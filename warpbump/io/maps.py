@@ -29,6 +29,8 @@ class Encoding(str, enum.Enum):
     """Float EXR in mesh units, plus a normalised 16-bit PNG whose range bake.json records."""
     ANGLES = "angles"
     """Float EXR in radians, four directions per RGBA file (``horizon_<first>_<last>.exr``)."""
+    DEGREES = "degrees"
+    """Float EXR in degrees, plus an 8-bit grey PNG preview (255 = `DEGREES_PREVIEW_MAX`°)."""
 
 
 @dataclass(frozen=True)
@@ -65,8 +67,12 @@ MAP_FILES: tuple[MapFile, ...] = (
     MapFile(MapName.MISS, "miss.png", Encoding.MASK),
     MapFile("fallback", "fallback.png", Encoding.MASK, setting="closest_if_miss"),
     MapFile(MapName.HORIZON, "horizon", Encoding.ANGLES),
+    MapFile(MapName.SKEW, "skew.exr", Encoding.DEGREES),
 )
 """Every file a bake writes, in the order it writes them; `save_maps` and `load_maps` follow it."""
+
+
+LOW_WITH_TANGENTS = "low_with_tangents.glb"
 
 
 def save_maps(
@@ -86,8 +92,11 @@ def save_maps(
     ``coverage.png`` (255 inside a face, 128 chart-border texel, 0 empty), ``miss.png`` (255 where
     every ray missed), ``fallback.png`` (closest-point fallback used; only when enabled),
     ``horizon_0_3.exr`` / ``horizon_4_7.exr`` (horizon angles in radians, 4 directions per RGBA
-    file), ``low_unwrapped.obj`` (the low mesh with the atlas the bake made, when it made one:
-    shade that mesh with these maps) and ``bake.json``.
+    file), ``skew.exr`` / ``skew.png`` (degrees between ray and shading normal, and a grey
+    preview), ``low_unwrapped.obj`` (the low mesh with the atlas the bake made, when it made one:
+    shade that mesh with these maps), ``low_with_tangents.glb`` (with a tangent-space map: the
+    low mesh with its UVs, normals and the tangents the map was baked in, as glTF ``TANGENT``,
+    in the low file's up axis) and ``bake.json``.
 
     Returns:
         The paths written, in `out_dir`.
@@ -107,11 +116,16 @@ def save_maps(
             if data is None or (row.setting and not info.get("settings", {}).get(row.setting)):
                 continue
             _WRITERS[row.encoding](row, data, put, info, green=green, bit_depth=bit_depth, dither=dither)
-        if getattr(maps, "unwrapped_low", None) is not None:
-            from .meshes import save_mesh
+        from .meshes import save_mesh
 
+        if getattr(maps, "unwrapped_low", None) is not None:
             save_mesh(maps.unwrapped_low, tmp / "low_unwrapped.obj")
             names.append("low_unwrapped.obj")
+        low = getattr(maps, "low_with_tangents", None)
+        if low is not None and maps.normal_tangent is not None:
+            # the frame the tangent-space map was baked in, with the mesh, in the file's own axes
+            save_mesh(low, tmp / LOW_WITH_TANGENTS, up=low.metadata.get("up", "z"))
+            names.append(LOW_WITH_TANGENTS)
         info["files"] = [*names, "bake.json"]
         info["green"] = green.value
         (tmp / "bake.json").write_text(json.dumps(info, indent=2, default=_json_default) + "\n")
@@ -134,7 +148,11 @@ def _write_mask(row, data, put, info, **_) -> None:
 
 def _write_signed_distance(row, data, put, info, **_) -> None:
     put(row.file, data.astype(np.float32))
-    lo, hi = info.get("height_range", [float(data.min()), float(data.max())])
+    normalized = info.get("height_normalized_range")  # the bake's --height-range, resolved
+    if normalized is not None:
+        lo, hi = normalized["min"], normalized["max"]
+    else:
+        lo, hi = info.get("height_range", [float(data.min()), float(data.max())])
     span = hi - lo
     h01 = (data - lo) / span if span > 0 else np.full_like(data, 0.5)
     put("height_normalized.png", np.clip(h01, 0.0, 1.0), bit_depth=16)
@@ -146,6 +164,9 @@ def _write_signed_distance(row, data, put, info, **_) -> None:
         "mid_level": (-lo / span) if span > 0 else 0.5,
         "meaning": "height_mesh_units = scale * (h01 - mid_level)",
     }
+    if normalized is not None:  # which range, and how much of the bake lies outside it
+        info["height_normalized"]["range_setting"] = normalized["setting"]
+        info["height_normalized"]["clipped_percent"] = normalized["clipped_percent"]
 
 
 def _write_angles(row, data, put, info, **_) -> None:
@@ -157,11 +178,24 @@ def _write_angles(row, data, put, info, **_) -> None:
         put(name, block.astype(np.float32))
 
 
+DEGREES_PREVIEW_MAX = 45.0
+"""The angle a DEGREES map's PNG preview shows white (larger ones clip): a slant past 45°
+projects detail at twice its size or more."""
+
+
+def _write_degrees(row, data, put, info, **_) -> None:
+    put(row.file, data.astype(np.float32))
+    preview = row.file.rsplit(".", 1)[0] + ".png"
+    put(preview, np.clip(data / DEGREES_PREVIEW_MAX, 0.0, 1.0), bit_depth=8)
+    info.setdefault("previews", {})[preview] = f"{row.file} as grey, 255 = {DEGREES_PREVIEW_MAX:g}° or more"
+
+
 _WRITERS = {
     Encoding.NORMALS: _write_normals,
     Encoding.MASK: _write_mask,
     Encoding.SIGNED_DISTANCE: _write_signed_distance,
     Encoding.ANGLES: _write_angles,
+    Encoding.DEGREES: _write_degrees,
 }
 
 
@@ -307,4 +341,5 @@ def _load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None 
         horizon=horizon,
         albedo=None if color is None else color.astype(np.float32),
         height_range=height_range,
+        tangent_basis=info.get("settings", {}).get("tangent_basis"),
     )

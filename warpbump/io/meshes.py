@@ -18,7 +18,7 @@ import numpy as np
 
 from ..geometry.mesh import Mesh, weld_positions
 from ..types import InputError
-from .files import atomic_output, check_input_file
+from .files import atomic_outputs, check_input_file
 
 TRIANGULATIONS = ("mikktspace", "fan")
 
@@ -65,22 +65,40 @@ def load_mesh(path: str | os.PathLike, *, triangulation: str = "mikktspace", up:
     return mesh
 
 
-def save_mesh(mesh: Mesh, path: str | os.PathLike) -> Path:
+def save_mesh(mesh: Mesh, path: str | os.PathLike, *, up: str = "z") -> Path:
     """Write `mesh` to .obj (per-corner UVs and normals kept as they are), or to .ply / .glb /
     .gltf / .stl through trimesh (corners with distinct attributes become distinct vertices).
+    Tangents (`Mesh.corner_tangents`) are written to .glb as glTF ``TANGENT``; the other formats
+    have no place for them.
+
+    Args:
+        up: the file's up axis: "z" (as the mesh is) or "y" (turned back from warpbump's Z-up,
+            (x, y, z) → (x, z, −y), the inverse of `load_mesh(up="y")`).
 
     The write is atomic: on failure no partial file is left behind.
     """
-    path = Path(path)
-    ext = path.suffix.lower()
-    if ext not in MESH_EXTENSIONS:
-        raise InputError(
-            f"cannot write {path}: unsupported mesh format {ext or '(none)'}; use one of "
-            f"{', '.join(MESH_EXTENSIONS)}"
-        )
-    with atomic_output(path) as tmp:
-        MESH_FORMATS[ext][1](mesh, tmp, ext)
-    return path
+    return save_meshes([(mesh, path)], up=up)[0]
+
+
+def save_meshes(items: list[tuple[Mesh, str | os.PathLike]], *, up: str = "z") -> list[Path]:
+    """`save_mesh` for meshes that belong together (a cage's two shells): all are written, or
+    on a failure none (`io.files.atomic_outputs`)."""
+    paths = [Path(p) for _, p in items]
+    for path in paths:
+        if path.suffix.lower() not in MESH_EXTENSIONS:
+            raise InputError(
+                f"cannot write {path}: unsupported mesh format {path.suffix or '(none)'}; use one of "
+                f"{', '.join(MESH_EXTENSIONS)}"
+            )
+    if up not in UP_AXES:
+        raise InputError(f"unknown up axis {up!r}; choose one of {', '.join(UP_AXES)}")
+    with atomic_outputs(paths) as temps:
+        for (mesh, _), path, tmp in zip(items, paths, temps, strict=True):
+            if up == "y":
+                mesh = _turn(mesh, _Z_UP_TO_Y_UP)
+            ext = path.suffix.lower()
+            MESH_FORMATS[ext][1](mesh, tmp, ext)
+    return paths
 
 
 # ---------------------------------------------------------------------------------------- OBJ
@@ -230,10 +248,12 @@ def _load_with_trimesh(path: Path, name: str) -> Mesh:
     parts = [p for p in parts if len(p.faces)]
     if not parts:
         raise InputError(f"mesh {path} has no triangles")
-    positions, faces, uvs, normals = [], [], [], []
+    positions, faces, uvs, normals, tangents = [], [], [], [], []
     offset = 0
     all_uv = all(_uv_of(p) is not None for p in parts)
     all_n = all(_file_normals(p) is not None for p in parts)
+    # a tangent frame needs its UVs and normals (glTF requires NORMAL beside TANGENT)
+    all_t = all_uv and all_n and all(_file_tangents(p) is not None for p in parts)
     for p in parts:
         v = np.asarray(p.vertices, dtype=np.float64)
         f = np.asarray(p.faces, dtype=np.int64)
@@ -243,6 +263,8 @@ def _load_with_trimesh(path: Path, name: str) -> Mesh:
             uvs.append(_uv_of(p)[f])
         if all_n:
             normals.append(_file_normals(p)[f])
+        if all_t:
+            tangents.append(_file_tangents(p)[f])
         offset += len(v)
     pos = np.concatenate(positions)
     face_idx = np.concatenate(faces)
@@ -256,56 +278,98 @@ def _load_with_trimesh(path: Path, name: str) -> Mesh:
         np.concatenate(uvs) if all_uv else None,
         np.concatenate(normals) if all_n else None,
         name=name,
+        corner_tangents=np.concatenate(tangents) if all_t else None,
     )
 
 
+# Y-up → Z-up, (x, y, z) → (x, −z, y), and back: rotations about x by ±90°
+_Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+_Z_UP_TO_Y_UP = _Y_UP_TO_Z_UP.T
+
+
 def _y_up_to_z_up(mesh: Mesh) -> Mesh:
-    """The mesh turned from Y-up to Z-up: (x, y, z) → (x, −z, y), a rotation (so faces keep
-    their winding and UVs their meaning), applied to positions and file normals."""
+    """The mesh turned from Y-up to Z-up: (x, y, z) → (x, −z, y)."""
+    return _turn(mesh, _Y_UP_TO_Z_UP)
 
-    def turn(v: np.ndarray) -> np.ndarray:
-        return np.stack([v[..., 0], -v[..., 2], v[..., 1]], axis=-1)
 
-    normals = None if mesh.corner_normals is None else turn(mesh.corner_normals)
-    return mesh.replace(positions=turn(mesh.positions), corner_normals=normals)
+def _turn(mesh: Mesh, rotation: np.ndarray) -> Mesh:
+    """The mesh rotated by the (3, 3) `rotation` (so faces keep their winding and UVs their
+    meaning): positions, file normals and tangents (whose handedness a rotation keeps)."""
+    normals = None if mesh.corner_normals is None else mesh.corner_normals @ rotation.T
+    tangents = mesh.corner_tangents
+    if tangents is not None:
+        tangents = np.concatenate([tangents[..., :3] @ rotation.T, tangents[..., 3:]], axis=-1)
+    return mesh.replace(
+        positions=mesh.positions @ rotation.T, corner_normals=normals, corner_tangents=tangents
+    )
 
 
 _GLB_MAGIC, _GLB_JSON = 0x46546C67, 0x4E4F534A
+# trimesh reads and writes only the glTF attributes it knows, and any other whose name starts
+# with "_" as a custom one: TANGENT travels through it under this name
+_TRIMESH_TANGENT = "_TANGENT"
 
 
 def _load_gltf_keeping_uvs(path: Path):
     """trimesh's glTF/GLB reader, except that a primitive with TEXCOORD_0 but no material (an
-    untextured export: Blender's default for an object without one) keeps its UVs: trimesh reads
-    TEXCOORD_0 only with a material, so such primitives are given a plain default one first."""
+    untextured export: Blender's default for an object without one) keeps its UVs (trimesh reads
+    TEXCOORD_0 only with a material, so such primitives are given a plain default one first), and
+    that TANGENT is kept (renamed so that trimesh reads it as a custom vertex attribute)."""
     import io
     import json
-    import struct
 
     import trimesh
 
     data = path.read_bytes()
-    if path.suffix.lower() == ".glb":
-        if len(data) < 20 or struct.unpack_from("<I", data, 0)[0] != _GLB_MAGIC:
-            raise InputError(f"cannot read mesh {path}: not a GLB file (bad header)")
-        length, kind = struct.unpack_from("<II", data, 12)
-        if kind != _GLB_JSON or 20 + length > len(data):
-            raise InputError(f"cannot read mesh {path}: its first GLB chunk is not JSON")
-        tree = json.loads(data[20 : 20 + length])
-        if not _give_uv_primitives_a_material(tree):
-            return trimesh.load(str(path), process=False)
-        chunk = json.dumps(tree, separators=(",", ":")).encode()
-        chunk += b" " * (-len(chunk) % 4)  # chunks are 4-byte aligned, JSON padded with spaces
-        rest = data[20 + length :]
-        body = struct.pack("<II", len(chunk), _GLB_JSON) + chunk + rest
-        glb = struct.pack("<III", _GLB_MAGIC, 2, 12 + len(body)) + body
-        return trimesh.load(io.BytesIO(glb), file_type="glb", process=False)
-    tree = json.loads(data)
-    if not _give_uv_primitives_a_material(tree):
+    is_glb = path.suffix.lower() == ".glb"
+    tree = _glb_json(data, path) if is_glb else json.loads(data)
+    changed = _give_uv_primitives_a_material(tree)
+    changed |= _rename_attribute(tree, "TANGENT", _TRIMESH_TANGENT)
+    if not changed:
         return trimesh.load(str(path), process=False)
+    if is_glb:
+        return trimesh.load(io.BytesIO(_glb_with_json(data, tree)), file_type="glb", process=False)
     resolver = trimesh.resolvers.FilePathResolver(str(path))  # its buffers sit beside it
     return trimesh.load(
         io.BytesIO(json.dumps(tree).encode()), file_type="gltf", resolver=resolver, process=False
     )
+
+
+def _glb_json(data: bytes, path) -> dict:
+    """The JSON chunk of a GLB file's bytes."""
+    import json
+    import struct
+
+    if len(data) < 20 or struct.unpack_from("<I", data, 0)[0] != _GLB_MAGIC:
+        raise InputError(f"cannot read mesh {path}: not a GLB file (bad header)")
+    length, kind = struct.unpack_from("<II", data, 12)
+    if kind != _GLB_JSON or 20 + length > len(data):
+        raise InputError(f"cannot read mesh {path}: its first GLB chunk is not JSON")
+    return json.loads(data[20 : 20 + length])
+
+
+def _glb_with_json(data: bytes, tree: dict) -> bytes:
+    """GLB bytes `data` with its JSON chunk replaced by `tree` (the binary chunk kept)."""
+    import json
+    import struct
+
+    (length,) = struct.unpack_from("<I", data, 12)
+    chunk = json.dumps(tree, separators=(",", ":")).encode()
+    chunk += b" " * (-len(chunk) % 4)  # chunks are 4-byte aligned, JSON padded with spaces
+    body = struct.pack("<II", len(chunk), _GLB_JSON) + chunk + data[20 + length :]
+    return struct.pack("<III", _GLB_MAGIC, 2, 12 + len(body)) + body
+
+
+def _rename_attribute(tree: dict, old: str, new: str) -> bool:
+    """Rename vertex attribute `old` to `new` in every primitive (in place); whether any had it."""
+    found = False
+    for m in tree.get("meshes", []):
+        for p in m.get("primitives", []):
+            attributes = p.get("attributes", {})
+            if old in attributes:
+                attributes[new] = attributes.pop(old)
+                found = True
+    return found
 
 
 def _give_uv_primitives_a_material(tree: dict) -> bool:
@@ -336,7 +400,7 @@ def _scene_meshes(scene):
         geom = scene.geometry[geom_name]
         if not isinstance(geom, trimesh.Trimesh):
             continue
-        uv, normals = _uv_of(geom), _file_normals(geom)
+        uv, normals, tangents = _uv_of(geom), _file_normals(geom), _file_tangents(geom)
         g = trimesh.Trimesh(geom.vertices.copy(), geom.faces.copy(), process=False)
         g.apply_transform(transform)
         if uv is not None:
@@ -344,6 +408,12 @@ def _scene_meshes(scene):
         if normals is not None:
             rot = np.linalg.inv(transform[:3, :3]).T  # normals transform by the inverse transpose
             g._wb_normals = normals @ rot.T
+        if tangents is not None:
+            # tangents are directions along the surface: they transform as positions do; a
+            # mirroring transform also flips the handedness, as N × T flips against B
+            linear = transform[:3, :3]
+            flip = 1.0 if np.linalg.det(linear) >= 0 else -1.0
+            g._wb_tangents = np.hstack([tangents[:, :3] @ linear.T, flip * tangents[:, 3:4]])
         out.append(g)
     return out
 
@@ -366,15 +436,25 @@ def _file_normals(tm) -> np.ndarray | None:
     return np.asarray(n, dtype=np.float64)
 
 
+def _file_tangents(tm) -> np.ndarray | None:
+    """(V, 4) tangents the glTF file stored (read as trimesh's custom attribute), or None."""
+    t = getattr(tm, "_wb_tangents", None)
+    if t is None:
+        t = getattr(tm, "vertex_attributes", {}).get(_TRIMESH_TANGENT)
+    if t is None or len(t) != len(tm.vertices) or np.ndim(t) != 2 or np.shape(t)[1] != 4:
+        return None
+    return np.asarray(t, dtype=np.float64)
+
+
 def _to_trimesh(mesh: Mesh):
-    """Split corners into unique (position, uv, normal) vertices for vertex-attribute formats."""
+    """Split corners into unique (position, uv, normal, tangent) vertices for vertex-attribute
+    formats; tangents go into trimesh's custom attribute `_TRIMESH_TANGENT`."""
     import trimesh
 
     keys = [mesh.faces.reshape(-1, 1).astype(np.float64)]
-    if mesh.corner_uvs is not None:
-        keys.append(mesh.corner_uvs.reshape(-1, 2))
-    if mesh.corner_normals is not None:
-        keys.append(mesh.corner_normals.reshape(-1, 3))
+    for corner_values in (mesh.corner_uvs, mesh.corner_normals, mesh.corner_tangents):
+        if corner_values is not None:
+            keys.append(corner_values.reshape(len(keys[0]), -1))
     _, first, inverse = np.unique(np.hstack(keys), axis=0, return_index=True, return_inverse=True)
     flat_vertex = mesh.faces.reshape(-1)[first]
     tm = trimesh.Trimesh(
@@ -384,7 +464,11 @@ def _to_trimesh(mesh: Mesh):
         process=False,
     )
     if mesh.corner_uvs is not None:
-        tm.visual = trimesh.visual.TextureVisuals(uv=mesh.corner_uvs.reshape(-1, 2)[first])
+        # a plain material: trimesh's default one would embed a placeholder texture image
+        material = trimesh.visual.material.PBRMaterial(name=mesh.name)
+        tm.visual = trimesh.visual.TextureVisuals(uv=mesh.corner_uvs.reshape(-1, 2)[first], material=material)
+    if mesh.corner_tangents is not None:
+        tm.vertex_attributes[_TRIMESH_TANGENT] = mesh.corner_tangents.reshape(-1, 4)[first].astype(np.float32)
     return tm
 
 
@@ -405,7 +489,16 @@ def _load_trimesh_format(path: Path, name: str, triangulation: str) -> Mesh:
 
 
 def _save_trimesh_format(mesh: Mesh, tmp: Path, ext: str) -> None:
-    _to_trimesh(mesh).export(str(tmp), file_type=ext[1:])
+    tm = _to_trimesh(mesh)
+    if ext == ".glb" and mesh.corner_tangents is not None:
+        import trimesh
+
+        data = trimesh.exchange.gltf.export_glb(tm)
+        tree = _glb_json(data, tmp)
+        _rename_attribute(tree, _TRIMESH_TANGENT, "TANGENT")  # the glTF name of what it holds
+        tmp.write_bytes(_glb_with_json(data, tree))
+        return
+    tm.export(str(tmp), file_type=ext[1:])
 
 
 MESH_FORMATS = {

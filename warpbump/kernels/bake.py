@@ -484,10 +484,14 @@ def nearer_ray_hit(rays: RaySlots, k: int) -> SampleHit:
 @wp.struct
 class NormalSources:
     """What a texel's normals are made of: the low mesh's flattened per-corner ray normals,
-    shading normals and MikkTSpace tangents, the high mesh (its BVH, its per-corner normals, or
-    with `face_normals` its geometric ones) and each low face's world size of a texel."""
+    shading normals and tangents (with `use_gap_normals`, the averaged normals that a ray along
+    split ray normals which found nothing is cast again along), the high mesh (its BVH, its
+    per-corner normals, or with `face_normals` its geometric ones) and each low face's world
+    size of a texel."""
 
     ray_normals: wp.array(dtype=wp.vec3)
+    gap_normals: wp.array(dtype=wp.vec3)  # averaged normals, for misses of split ones
+    use_gap_normals: int
     frame_normals: wp.array(dtype=wp.vec3)
     low_tangents: wp.array(dtype=wp.vec4)
     high: wp.uint64
@@ -682,13 +686,17 @@ def retry_missed_sample(
     policy: int,
     reject_back: int,
     nudge_retries: int,
+    use_gap: int,
+    n_gap: wp.vec3,
     closest_if_miss: int,
 ) -> Retry:
     """The second chance of a sample at low point p (unit normal n) whose main search found
     nothing: with `nudge_retries`, the search along the normal again from origins nudged around
     it (rays aimed exactly at shared edges can slip through the BVH's non-watertight test; not
-    for cage rays), then — with `closest_if_miss` — the closest point of the high mesh, marked
-    as the fallback. The hit's height is the signed distance along n."""
+    for cage rays); with `use_gap`, the search along the averaged normal n_gap (a split normal's
+    ray can leave through the gap at a hard edge), its height the distance along n_gap; then —
+    with `closest_if_miss` — the closest point of the high mesh, marked as the fallback. The
+    other heights are signed distances along n."""
     result = Retry()
     result.rays = 0
     hit = SampleHit()
@@ -709,6 +717,14 @@ def retry_missed_sample(
                     hit.u = found.u
                     hit.v = found.v
                     hit.height = found.t
+    if hit.face < 0 and use_gap != 0:
+        found = search_along_normal(high, p, n_gap, front, rear, policy, reject_back)
+        result.rays += found.rays
+        if found.found:
+            hit.face = found.face
+            hit.u = found.u
+            hit.v = found.v
+            hit.height = found.t
     if hit.face < 0 and closest_if_miss != 0:
         q = wp.mesh_query_point_no_sign(high, p, 1.0e30)
         if q.result:
@@ -773,6 +789,8 @@ def repair_texels_kernel(
                 policy,
                 reject_back,
                 nudge_retries,
+                src.use_gap_normals,
+                low_ray_normal(src.gap_normals, f, b),
                 closest_if_miss,
             )
             hit = retry.hit
@@ -837,3 +855,32 @@ def bare_rays_kernel(
     if q.result:
         t = q.t
     t_out[i] = t
+
+
+@wp.kernel
+def ray_skew_kernel(
+    sample_face: wp.array3d(dtype=wp.int32),
+    sample_bary: wp.array3d(dtype=wp.vec2f),
+    ray_normals: wp.array(dtype=wp.vec3),
+    frame_normals: wp.array(dtype=wp.vec3),
+    skew: wp.array2d(dtype=float),
+):
+    """One thread per texel (y, x): the mean over its samples inside a low face of the angle,
+    in degrees, between the ray direction (`low_ray_normal` of the ray normals) and the
+    interpolated shading normal of the low mesh: how far the bake projects that texel's detail
+    at a slant. 0 where no sample lies inside a face."""
+    y, x = wp.tid()
+    total = float(0.0)
+    count = int(0)
+    for s in range(sample_face.shape[2]):
+        f = sample_face[y, x, s]
+        if f >= 0:
+            b = sample_bary[y, x, s]
+            r = low_ray_normal(ray_normals, f, b)
+            n = low_ray_normal(frame_normals, f, b)
+            # atan2 of |r × n| and r · n: exact near 0°, where acos of a float dot is not
+            total += wp.degrees(wp.atan2(wp.length(wp.cross(r, n)), wp.dot(r, n)))
+            count += 1
+    if count > 0:
+        total /= float(count)
+    skew[y, x] = total

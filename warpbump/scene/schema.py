@@ -625,6 +625,12 @@ def _setting_type(f: SettingField) -> Type:
         return Either(integer(0), String(("full",)), convert=lambda v: None if v == "full" else v)
     if s.kind == Kind.COLOR:
         return COLOR
+    if s.kind == Kind.HEIGHT_RANGE:
+        return Either(
+            String(("auto",)),
+            Number(0, 100, lo_open=True),
+            Vector(2, what="numbers (MIN, MAX in mesh units)"),
+        )
     if s.closed_set is not None:
         return String(values(s.closed_set))
     if f.type == "bool":

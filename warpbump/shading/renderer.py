@@ -43,6 +43,7 @@ from ..types import (
     ShadingModeId,
     ShadowKind,
     Shadows,
+    TangentBasis,
     kernel_id,
     values,
 )
@@ -89,6 +90,9 @@ class SurfaceMaps:
         normal_object: unit object-space normals, or None.
         horizon: (H, W, K) horizon angles in radians of the displaced surface, or None.
         albedo: (H, W, 3) linear colours, or None for the material's constant albedo.
+        tangent_basis: the frame the tangent-space map was baked in (a bake's resolved
+            ``tangent_basis``: "file", "mikktspace" or "averaged_tbn"), or None for the mesh's
+            own (`TangentBasis.AUTO`: its file tangents, else MikkTSpace).
     """
 
     height: np.ndarray
@@ -99,6 +103,7 @@ class SurfaceMaps:
     horizon: np.ndarray | None = None
     albedo: np.ndarray | None = None
     wrap: bool = True
+    tangent_basis: str | None = None
 
     @staticmethod
     def from_height(
@@ -144,6 +149,7 @@ class SurfaceMaps:
         horizon: np.ndarray | None = None,
         albedo: np.ndarray | None = None,
         height_range: tuple[float, float] | None = None,
+        tangent_basis: str | None = None,
     ) -> SurfaceMaps:
         """Maps of a bake: `height` (H, W) signed distances in mesh units (the bake's height map)
         becomes h ∈ [0, 1] over `height_range` (default: its own min and max), with `scale` =
@@ -163,6 +169,7 @@ class SurfaceMaps:
             horizon=horizon,
             albedo=albedo,
             wrap=False,
+            tangent_basis=tangent_basis,
         )
 
     @staticmethod
@@ -184,6 +191,7 @@ class SurfaceMaps:
             normal_object=unit(maps.normal_object),
             horizon=maps.horizon,
             albedo=albedo,
+            tangent_basis=maps.info.get("settings", {}).get("tangent_basis"),
         )
 
 
@@ -237,7 +245,7 @@ class Renderer:
         # the texels' base points; heights over the smooth base where each texel has one face
         faces, barys, smooth = _smooth_base_texels(mesh, h.shape, dev)
         # the low mesh's BVH and frames (`kernels.onmesh.Surface`)
-        self._low = DeviceSurface(mesh, dev, smooth_base=smooth)
+        self._low = DeviceSurface(mesh, dev, smooth_base=smooth, tangent_basis=_frame_of(mesh, self.maps))
         self._surface = self._low.struct
         flat = np.zeros((*h.shape, 3), np.float32)
         flat[..., 2] = 1.0
@@ -453,6 +461,17 @@ def _smooth_base_texels(mesh: Mesh, shape: tuple[int, int], dev) -> tuple[np.nda
     uv = mesh.require_uvs()
     inside = bool(len(uv)) and float(uv.min()) >= -1e-6 and float(uv.max()) <= 1.0 + 1e-6
     return texels.face[:, :, 0], texels.bary[:, :, 0], inside and not texels.overlap.max() > 0
+
+
+def _frame_of(mesh: Mesh, maps: SurfaceMaps) -> TangentBasis:
+    """The tangent basis to decode `maps` on `mesh` with: the one they were baked in, else the
+    mesh's own; an InputError for maps baked in a file's tangents shaded on a mesh without any."""
+    if maps.tangent_basis == TangentBasis.FILE and not mesh.has_tangents:
+        raise InputError(
+            f"these maps were baked in the tangents of the low mesh's file, and mesh {mesh.name!r} "
+            "carries none: shade the bake's low_with_tangents.glb (or bake with --tangents mikktspace)"
+        )
+    return TangentBasis(maps.tangent_basis or TangentBasis.AUTO)
 
 
 def _check_maps(maps: SurfaceMaps) -> SurfaceMaps:
