@@ -646,9 +646,17 @@ def test_a_glb_low_bakes_in_its_own_tangents_and_writes_them_back(capsys, tmp_pa
         frame["source"] == "file"
         and frame["corners_off_mikktspace"] == info["tangents"]["file_vs_mikktspace"]["over_1deg"]
     )
+    # the maps shade on the mesh that carries their frame, and refuse one that does not
+    maps, shot = tmp_path / "maps", ("--size", "32x24", "--mode", "normal")
     code, _, err = run(
-        capsys, *argv, "--low", mirrored_pair["low"], "--tangents", "file", "--out", tmp_path / "x"
+        capsys, "shade", glb, "--maps", maps, "--out", tmp_path / "a.png", *shot, "--mesh-up", "y"
     )
+    assert code == 0 and (tmp_path / "a.png").exists(), err
+    obj = mirrored_pair["low"]
+    code, _, err = run(capsys, "shade", obj, "--maps", maps, "--out", tmp_path / "b.png", *shot)
+    assert_one_line_error(code, err, "low_with_tangents.glb")
+    assert not (tmp_path / "b.png").exists()
+    code, _, err = run(capsys, *argv, "--low", obj, "--tangents", "file", "--out", tmp_path / "x")
     assert_one_line_error(code, err, "carries no tangents", "--tangents mikktspace")
     assert not (tmp_path / "x").exists()
 

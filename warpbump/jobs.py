@@ -7,7 +7,7 @@ meshes); the key is recorded in the folder's ``bake.json``.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 from .baking.baker import MapSet, bake
@@ -35,11 +35,23 @@ def bake_to(
     cage: Mesh | None = None,
     bit_depth: int = 16,
     dither: bool = False,
+    groups: str | Mapping = "none",
     say: Callable[[str], None] | None = None,
 ) -> MapSet:
     """Bake `high` onto `low` with `config` and write the maps into `maps_dir` (all files or
-    none, `save_maps`), recording `key`; `say` hears the bake's warnings. Returns the MapSet."""
-    result = bake(high, low, config, cage=cage)
+    none, `save_maps`), recording `key`; `say` hears the bake's warnings. `groups`: "none",
+    "name" (`baking.groups.match_by_name`) or a table of groups (`groups_from_table`). Returns
+    the MapSet."""
+    if groups == "none":
+        result = bake(high, low, config, cage=cage)
+    else:
+        from .baking.groups import bake_groups, groups_from_table, match_by_name
+        from .io.meshes import mesh_parts
+
+        highs, lows = mesh_parts(high), mesh_parts(low)
+        match = match_by_name if groups == "name" else lambda *a: groups_from_table(groups, *a)
+        chosen, unused = match(highs, low, lows)
+        result = bake_groups(chosen, low, config, cage=cage, unused_high=unused)
     result.info["scene_key"] = key
     for warning in result.info["warnings"]:
         if say is not None:

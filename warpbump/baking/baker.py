@@ -449,6 +449,48 @@ def ray_skew_map(uv_layout, directions: wp.array, frame_normals: wp.array, heigh
     return download(skew)
 
 
+def merged_statistics(
+    results: list[MapSet], merged: MapSet, low: Mesh, config: BakeConfig, atlas_info, basis
+) -> dict:
+    """`MapSet.info` entries of a bake made of several (`baking.groups.bake_groups`): the
+    whole atlas's coverage, misses, heights and UV layout measured on the merged maps; rays,
+    times and kernel times summed over the parts; the settings as the user gave them."""
+    covered = merged.coverage > 0
+    n_cov = max(int(covered.sum()), 1)
+    found = covered & ~merged.miss
+    heights = merged.height[found] if merged.height is not None else np.zeros(0)
+    full = [float(heights.min()), float(heights.max())] if len(heights) else [0.0, 0.0]
+    rays = sum(r.info["rays_cast"] for r in results)
+    seconds = {k: sum(r.info["seconds"][k] for r in results) for k in results[0].info["seconds"]}
+    first = results[0].info
+    dev = resolve_device(config.device)
+    front, rear = first["search"]["front"], first["search"]["rear"]
+    settings = _settings(config, front, rear, config.maps, first["settings"]["cage"], basis)
+    info = {
+        "coverage_percent": 100.0 * int(covered.sum()) / covered.size,
+        "miss_percent": 100.0 * int((covered & merged.miss).sum()) / n_cov,
+        "fallback_percent": 100.0 * int((covered & merged.fallback).sum()) / n_cov,
+        "height_range": full,
+        "rays_cast": rays,
+        "seconds": seconds,
+        "mrays_per_second": rays / max(seconds["texels"], 1e-9) / 1e6,
+        "uv_layout": _uv_layout(low, atlas_info, dev),
+        "settings": settings,
+        "tangents": _tangent_record(low, basis),
+        "low": {**first["low"], "name": low.name, "bounds": [v.tolist() for v in low.bounds()],
+                "triangles": low.n_faces, "uv_charts": atlas_info.n_charts, "uv_source": atlas_info.source},
+        "high": {**first["high"], "name": "+".join(r.info["high"]["name"] for r in results),
+                 "triangles": sum(r.info["high"]["triangles"] for r in results)},
+    }  # fmt: skip
+    if merged.height is not None:
+        info["height_normalized_range"] = normalized_height_range(
+            merged.height, found, config.height_range, full
+        )
+    if merged.skew is not None:
+        info["skew_degrees"] = _skew_statistics(merged.skew, merged.coverage)
+    return info
+
+
 def _skew_statistics(skew: np.ndarray, coverage: np.ndarray) -> dict:
     """bake.json's ``skew_degrees``: the mean, 99th percentile and largest skew over the texels
     inside a face, and the share of them over 5°."""

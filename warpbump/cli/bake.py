@@ -48,6 +48,14 @@ def add_parser(sub) -> None:
         help="also write the cage the search distances imply: the low mesh pushed out by --front "
         "along the ray normals to FILE, and in by --rear to FILE's stem + _inner (any mesh format)",
     )
+    bk.add_argument(
+        "--groups",
+        choices=("none", "name"),
+        default="none",
+        help="bake groups: name = bake each named part of the low file (OBJ o/g, glTF node) from "
+        "the high file's part of the same name (Bolt_low ↔ Bolt_high) only, so no part's rays meet "
+        "another part's detail (default: none, one high mesh)",
+    )
     add_up_flag(bk, "--high-up", "high")
     add_up_flag(bk, "--low-up", "low (and cage)")
     add_setting_flags(bk, BakeConfig)
@@ -86,7 +94,14 @@ def cmd_bake(args: argparse.Namespace) -> int:
     low = load_mesh(args.low, up=args.low_up)
     cage = load_mesh(args.cage, up=args.low_up) if args.cage else None
     meter = ProgressMeter("baking", enabled=not args.quiet)
-    maps = bake(high, low, config, cage=cage, progress=meter.update)
+    if args.groups == "name":
+        from ..baking.groups import bake_groups, match_by_name
+        from ..io.meshes import mesh_parts
+
+        groups, unused = match_by_name(mesh_parts(high), low, mesh_parts(low))
+        maps = bake_groups(groups, low, config, cage=cage, unused_high=unused, progress=meter.update)
+    else:
+        maps = bake(high, low, config, cage=cage, progress=meter.update)
     meter.close()
     save_maps(maps, out, green=args.green, bit_depth=args.bit_depth, dither=args.dither)
     i = maps.info
@@ -97,6 +112,11 @@ def cmd_bake(args: argparse.Namespace) -> int:
         f"({i['mrays_per_second']:.2f} Mrays/s over its {i['seconds']['texels']:.2f} s of tracing) "
         f"on {i['device']} ({i['device_name']})"
     )
+    for g in i.get("groups", []):
+        print(
+            f"  group {g['name']}: high {', '.join(g['high_parts'])} → low {', '.join(g['low_parts'])}, "
+            f"{g['low_triangles']} low triangles, miss {g['miss_percent']:.3f}%"
+        )
     normalized = i.get("height_normalized_range")
     if normalized is not None and normalized["setting"] != "auto":
         print(

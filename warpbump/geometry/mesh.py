@@ -142,6 +142,28 @@ class Mesh:
             changes["corner_tangents"] = None
         return dataclasses.replace(self, **changes)
 
+    def select_faces(self, faces: np.ndarray, *, name: str | None = None) -> Mesh:
+        """The mesh of the triangles `faces` (indices), in that order, with only the vertices
+        they use; per-corner data, polygons and tangents follow their faces."""
+        faces = np.asarray(faces, dtype=np.int64)
+        if not len(faces):
+            raise InputError(f"mesh {self.name!r}: no faces selected")
+        used, inverse = np.unique(self.faces[faces], return_inverse=True)
+
+        def pick(corner_data):
+            return None if corner_data is None else corner_data[faces]
+
+        return Mesh(
+            self.positions[used],
+            inverse.reshape(-1, 3),
+            pick(self.corner_uvs),
+            pick(self.corner_normals),
+            self.face_polygons[faces],
+            name=self.name if name is None else name,
+            metadata={"up": self.metadata["up"]} if "up" in self.metadata else {},
+            corner_tangents=pick(self.corner_tangents),
+        )
+
     # ------------------------------------------------------------------ derived geometry
     def face_normals(self) -> np.ndarray:
         """(F, 3) unit geometric normals (right-hand rule on the winding); zero for degenerate faces."""
@@ -217,6 +239,32 @@ class Mesh:
             mirrored_uv_faces=mirrored,
             unused_vertices=int(np.count_nonzero(~used)),
         )
+
+
+def concatenate_meshes(meshes: list[Mesh], *, name: str = "mesh") -> Mesh:
+    """One mesh of all the triangles of `meshes`, in order (vertices not welded across them).
+    UVs and tangents are kept where every mesh has them; normals where any has them (the others
+    contribute their `Mesh.shading_normals`)."""
+    if len(meshes) == 1:
+        return meshes[0].replace(name=name)
+    offsets = np.cumsum([0] + [m.n_vertices for m in meshes[:-1]])
+
+    def joined(field: str):
+        values = [getattr(m, field) for m in meshes]
+        return None if any(v is None for v in values) else np.concatenate(values)
+
+    normals = None
+    if any(m.has_normals for m in meshes):
+        normals = np.concatenate([m.shading_normals() for m in meshes])
+    return Mesh(
+        np.concatenate([m.positions for m in meshes]),
+        np.concatenate([m.faces + o for m, o in zip(meshes, offsets, strict=True)]),
+        joined("corner_uvs"),
+        normals,
+        name=name,
+        metadata={"up": meshes[0].metadata["up"]} if "up" in meshes[0].metadata else {},
+        corner_tangents=joined("corner_tangents") if normals is not None else None,
+    )
 
 
 _TANGENT_INPUTS = frozenset({"positions", "faces", "corner_uvs", "corner_normals"})

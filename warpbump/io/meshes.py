@@ -108,6 +108,9 @@ _OBJ_ARITY = {"v": 3, "vt": 1, "vn": 3}  # the fewest numbers each record needs
 def _load_obj(path: Path, name: str, triangulation: str) -> Mesh:
     positions, uvs, normals = [], [], []
     polygons: list[list[tuple[int, int, int]]] = []
+    part_names: list[str] = []  # `o` (else `g`) names, in order of first appearance
+    polygon_part: list[int] = []
+    current = -1  # faces before any `o`/`g` line belong to an unnamed part
     with open(path, encoding="utf-8", errors="strict") as fh:
         for lineno, line in enumerate(fh, start=1):
             parts = line.split()
@@ -128,6 +131,15 @@ def _load_obj(path: Path, name: str, triangulation: str) -> Mesh:
                     if len(corners) < 3:
                         raise ValueError("a face needs at least 3 corners")
                     polygons.append(corners)
+                    if current < 0:
+                        part_names.append(name)
+                        current = len(part_names) - 1
+                    polygon_part.append(current)
+                elif tag in ("o", "g") and len(parts) > 1:
+                    part = " ".join(parts[1:])
+                    if part not in part_names:
+                        part_names.append(part)
+                    current = part_names.index(part)
             except (ValueError, IndexError) as exc:
                 raise InputError(f"cannot read mesh {path}: line {lineno}: {_one_line(exc)}") from exc
     if not polygons:
@@ -147,6 +159,7 @@ def _load_obj(path: Path, name: str, triangulation: str) -> Mesh:
     corner_normals = np.array(normals, dtype=np.float64)[corners[tri_corner, 2]] if has_n else None
     mesh = Mesh(welded, faces, corner_uvs, corner_normals, tri_polygon, name=name)
     mesh.metadata["polygon_sizes"] = sizes
+    _record_parts(mesh, part_names, np.asarray(polygon_part, dtype=np.int64)[tri_polygon])
     if (corners[:, 1] >= 0).any() and not has_uv:
         mesh.metadata["warnings"] = ["some faces have texture coordinates and some do not; UVs ignored"]
     return mesh
@@ -211,7 +224,13 @@ def _format_obj(mesh: Mesh) -> str:
         lines += [f"vn {x:.9g} {y:.9g} {z:.9g}" for x, y, z in table]
         face_vn = face_vn.reshape(-1, 3) + 1
     faces = mesh.faces + 1
+    names, face_parts = mesh.metadata.get("part_names"), mesh.metadata.get("face_parts")
+    named = bool(names) and face_parts is not None and len(face_parts) == mesh.n_faces and len(names) > 1
+    part = -1
     for f in range(mesh.n_faces):
+        if named and face_parts[f] != part:  # the file's named objects survive a save
+            part = int(face_parts[f])
+            lines.append(f"o {names[part]}")
         corner = []
         for k in range(3):
             v = str(faces[f, k])
@@ -242,10 +261,17 @@ def _load_with_trimesh(path: Path, name: str) -> Mesh:
     if isinstance(loaded, trimesh.Scene):
         parts = [g for g in _scene_meshes(loaded)]
     elif isinstance(loaded, trimesh.Trimesh):
+        loaded._wb_part = name
         parts = [loaded]
     else:
         parts = []
     parts = [p for p in parts if len(p.faces)]
+    part_names = list(dict.fromkeys(p._wb_part for p in parts))  # instances of one name: one part
+    face_parts = (
+        np.concatenate([np.full(len(p.faces), part_names.index(p._wb_part)) for p in parts])
+        if parts
+        else None
+    )
     if not parts:
         raise InputError(f"mesh {path} has no triangles")
     positions, faces, uvs, normals, tangents = [], [], [], [], []
@@ -272,7 +298,7 @@ def _load_with_trimesh(path: Path, name: str) -> Mesh:
         bad = int(np.count_nonzero(~np.isfinite(pos).all(axis=1)))
         raise InputError(f"mesh {path}: {bad} vertex position(s) are NaN or infinite")
     welded, inverse = weld_positions(pos)
-    return Mesh(
+    mesh = Mesh(
         welded,
         inverse[face_idx],
         np.concatenate(uvs) if all_uv else None,
@@ -280,6 +306,25 @@ def _load_with_trimesh(path: Path, name: str) -> Mesh:
         name=name,
         corner_tangents=np.concatenate(tangents) if all_t else None,
     )
+    _record_parts(mesh, part_names, face_parts)
+    return mesh
+
+
+def _record_parts(mesh: Mesh, names: list[str], face_parts: np.ndarray) -> None:
+    """Keep which named object (OBJ ``o``/``g``, glTF node) each triangle came from, for
+    `mesh_parts`: ``metadata["part_names"]`` and ``metadata["face_parts"]`` (F,) indices."""
+    mesh.metadata["part_names"] = list(names)
+    mesh.metadata["face_parts"] = np.asarray(face_parts, dtype=np.int64)
+
+
+def mesh_parts(mesh: Mesh) -> list[Mesh]:
+    """The named objects a mesh file held (`load_mesh` records them), each as a mesh of its own
+    triangles named after it; one part, the mesh itself, when the file had no names to tell."""
+    names = mesh.metadata.get("part_names")
+    face_parts = mesh.metadata.get("face_parts")
+    if not names or face_parts is None or len(face_parts) != mesh.n_faces or len(names) == 1:
+        return [mesh]
+    return [mesh.select_faces(np.flatnonzero(face_parts == k), name=n) for k, n in enumerate(names)]
 
 
 # Y-up → Z-up, (x, y, z) → (x, −z, y), and back: rotations about x by ±90°
@@ -408,6 +453,7 @@ def _scene_meshes(scene):
         if normals is not None:
             rot = np.linalg.inv(transform[:3, :3]).T  # normals transform by the inverse transpose
             g._wb_normals = normals @ rot.T
+        g._wb_part = str(node)
         if tangents is not None:
             # tangents are directions along the surface: they transform as positions do; a
             # mirroring transform also flips the handedness, as N × T flips against B

@@ -307,7 +307,18 @@ def _build_bake(values, variant, at):
         config_from_table(BakeConfig, values),
         values["bit_depth"],
         values["dither"],
+        values["groups"],
     )
+
+
+BAKE_GROUP = Table(
+    (
+        Field("high", ListOf(String(what="a part name"), min_items=1), REQUIRED, "the high parts"),
+        Field("low", ListOf(String(what="a part name"), min_items=1), REQUIRED, "the low parts"),
+    ),
+    build=lambda values, variant, at: MappingProxyType({"high": values["high"], "low": values["low"]}),
+    doc="One bake group: the named parts (OBJ o/g, glTF nodes) of the high and the low mesh file.",
+)
 
 
 BAKE = Table(
@@ -318,6 +329,13 @@ BAKE = Table(
         *config_fields(BakeConfig),
         Field("bit_depth", integer(choices=(8, 16)), 16, "PNG bit depth of the written normal maps"),
         Field("dither", Bool(), False, "dither the written 8-bit maps"),
+        Field(
+            "groups",
+            Either(String(("none", "name")), TableMap(BAKE_GROUP, "bake groups", min_items=1)),
+            "none",
+            'bake groups: "none" (one high mesh), "name" (parts matched by name, Bolt_low ↔ '
+            "Bolt_high) or a table of groups, each with its high and low part names",
+        ),
     ),
     build=_build_bake,
     doc="Bake the high mesh onto the low mesh's UV atlas (`warpbump.baking.baker`); the low mesh is shaded.",

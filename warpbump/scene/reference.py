@@ -69,8 +69,12 @@ def scene_reference_markdown() -> str:
             out.extend([*header, *(row(f"{prefix}.{f.name}", f) for f in variant.fields), ""])
         nested = {f.name: f.type for v in (None, *table.variants) for f in table._fields_of(v)}
         for name, sub in nested.items():
+            # a key that may also be a table of named tables (`Either(..., TableMap(...))`)
+            maps = [a for a in getattr(sub, "alternatives", ()) if isinstance(a, TableMap)]
             if isinstance(sub, Table):
                 section(f"`{prefix}.{name}`", f"{prefix}.{name}", sub)
+            for table_map in [sub] if isinstance(sub, TableMap) else maps:
+                section(f"`[{prefix}.{name}.<name>]`", f"{prefix}.{name}.<name>", table_map.item)
 
     def table_label(prefix: str) -> str:
         return f"`{prefix}`"

@@ -184,6 +184,7 @@ def _scene_maps(scene, meshes, out, options, device, say, ground_truth: bool):
             cage=cage,
             bit_depth=spec.bit_depth,
             dither=spec.dither,
+            groups=spec.groups,
             say=say,
         )
         info = {
@@ -234,7 +235,8 @@ def _bake_key(scene: Scene, options: RunOptions) -> str:
     sizes and times) and the size override."""
     spec = scene.bake  # the table's keys as a scene file has them (BakeSpec.config flattened)
     table = {"high": spec.high, "low": spec.low, "cage": spec.cage, **dataclasses.asdict(spec.config)}
-    table.update(bit_depth=spec.bit_depth, dither=spec.dither)
+    groups = spec.groups if isinstance(spec.groups, str) else {k: dict(v) for k, v in spec.groups.items()}
+    table.update(bit_depth=spec.bit_depth, dither=spec.dither, groups=groups)
     parts = {"bake": table, "bake_size": options.bake_size}
     for name in (scene.bake.high, scene.bake.low, scene.bake.cage):
         if name:

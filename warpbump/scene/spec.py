@@ -110,6 +110,7 @@ class BakeSpec:
     config: BakeConfig = field(metadata={"flatten": True})
     bit_depth: int = 16
     dither: bool = False
+    groups: str | Mapping = "none"  # "none", "name" or {group: {"high": [...], "low": [...]}}
 
 
 @dataclass(frozen=True)
