@@ -221,3 +221,65 @@ def test_base_barycentrics_give_each_corners_uv_and_position(monkeypatch):
     p = np.einsum("fkj,fjc->fkc", b3, low.corner_positions()[parent])
     np.testing.assert_allclose(p, dense.corner_positions(), atol=1e-12)
     assert (parent == 5).sum() > 1  # the collapsed face was split, so the fallback mattered
+
+
+# ----------------------------------------------------------------- the micro-mesh's memory
+def test_the_micro_mesh_build_reports_progress_and_its_memory(device):
+    """The build reports progress (stage by stage, to the end), its time, its memory estimate
+    (for a plane the estimated triangle count is the micro-mesh's own) and the process's peak."""
+    from warpbump.geometry import procedural
+    from warpbump.shading.ground_truth import MICRO_HOST_BYTES_PER_FACE
+    from warpbump.shading.renderer import Renderer, SurfaceMaps
+
+    h = np.linspace(0, 1, 64 * 64, dtype=np.float32).reshape(64, 64)
+    renderer = Renderer(procedural.plane(1.0, 1), SurfaceMaps.from_height(h, 0.05, 1 / 64), device=device)
+    seen = []
+    renderer.progress = lambda done, total: seen.append((done, total))
+    micro = renderer.micro_mesh()
+    assert seen[-1] == (4, 4) and [d for d, _ in seen] == sorted(d for d, _ in seen) and len(seen) >= 3
+    build = micro["build"]
+    assert build["estimate"]["faces"] == micro["mesh"].n_faces
+    assert build["estimate"]["host_bytes"] == micro["mesh"].n_faces * MICRO_HOST_BYTES_PER_FACE
+    assert build["seconds"] > 0 and build["peak_resident_bytes"] > 2**20
+
+
+def test_a_micro_mesh_past_the_machines_memory_is_refused_before_it_is_built(monkeypatch, capsys, tmp_path):
+    """With 1 GiB available a 2 M-triangle micro-mesh (about 1.4 GiB) is refused, before it is
+    built, and `shade` says so in one line and leaves no image; with the memory there, `shade`
+    reports the build's triangles, time, estimate and peak."""
+    import warpbump.runtime.device as device_module
+    from warpbump.baking.baker import bake
+    from warpbump.cli.main import main
+    from warpbump.config import BakeConfig
+    from warpbump.geometry import procedural
+    from warpbump.io.maps import save_maps
+    from warpbump.io.meshes import save_mesh
+    from warpbump.shading import ground_truth
+    from warpbump.types import InputError
+
+    monkeypatch.setattr(device_module, "available_host_memory", lambda: 2**30)
+    with pytest.raises(InputError, match=r"needs about 1\.4 GiB .* 1\.0 GiB available"):
+        ground_truth.check_micro_memory(2_000_000, __import__("warp").get_device("cpu"))
+    low = procedural.plane(1.0, 1)
+    high = procedural.plane(1.0, 8)
+    high = high.replace(positions=high.positions + [0, 0, 0.01])
+    maps = bake(high, low, BakeConfig(size=512, front=0.05, rear=0.05, device="cpu"))
+    save_maps(maps, tmp_path / "m")
+    mesh = save_mesh(low, tmp_path / "low.obj")
+    argv = ["shade", mesh, "--maps", tmp_path / "m", "--mode", "ground_truth", "--size", "16x12"]
+    assert main([str(a) for a in [*argv, "--out", tmp_path / "gt.png"]]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "needs about" in err[-1] and "GiB available" in err[-1] and "Traceback" not in "".join(err)
+    assert not (tmp_path / "gt.png").exists()
+    monkeypatch.undo()
+    small = bake(high, low, BakeConfig(size=32, front=0.05, rear=0.05, device="cpu"))
+    save_maps(small, tmp_path / "s")
+    argv[3] = tmp_path / "s"
+    assert main([str(a) for a in [*argv, "--out", tmp_path / "gt.png"]]) == 0
+    out = capsys.readouterr().out
+    from warpbump.io.maps import load_maps
+    from warpbump.shading.renderer import Renderer
+
+    faces = Renderer(low, load_maps(tmp_path / "s"), device="cpu").micro_mesh()["mesh"].n_faces
+    assert f"a {faces / 1e6:.2f} M-triangle micro-mesh built in" in out and "peak resident memory" in out
+    assert f"estimated {faces * ground_truth.MICRO_HOST_BYTES_PER_FACE / 2**30:.2f} GiB" in out

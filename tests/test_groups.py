@@ -18,10 +18,11 @@ from warpbump.types import InputError
 
 
 def _plane(z: float, u0: float, name: str, n: int = 1) -> Mesh:
-    """The unit plane at height z, its UVs squeezed into [u0, u0 + 0.5] × [0, 1]."""
+    """The unit plane at height z, its UVs squeezed into [u0, u0 + 0.4] × [0, 1] (the atlas keeps
+    a gap of 0.1 right of each chart, for the padding)."""
     m = procedural.plane(1.0, n)
     uv = m.corner_uvs.copy()
-    uv[..., 0] = u0 + 0.5 * uv[..., 0]
+    uv[..., 0] = u0 + 0.4 * uv[..., 0]
     return m.replace(positions=m.positions + [0.0, 0.0, z], corner_uvs=uv, name=name)
 
 
@@ -76,7 +77,7 @@ def test_no_part_s_rays_reach_another_part_s_high_mesh(plate_and_lid, device):
     grouped = bake_groups(groups, low, config)
     merged = bake(concatenate_meshes(highs), low, config)
     u = (np.arange(64) + 0.5) / 64
-    x = np.broadcast_to(np.where(u < 0.5, 2 * u, 2 * u - 1) - 0.5, (64, 64))  # plane x at each texel
+    x = np.broadcast_to(np.where(u < 0.5, u / 0.4, (u - 0.5) / 0.4) - 0.5, (64, 64))  # plane x at each texel
     plate = (grouped.coverage == 1) & (u < 0.5)[None, :]
     lid = (grouped.coverage == 1) & (u >= 0.5)[None, :]
     wave = 0.02 * np.sin(8 * x)
@@ -95,8 +96,15 @@ def test_no_part_s_rays_reach_another_part_s_high_mesh(plate_and_lid, device):
     assert info["rays_cast"] == sum(g["rays_cast"] for g in info["groups"]) > 0
     assert [g["low_triangles"] for g in info["groups"]] == [2, 2]
     assert info["height_range"][0] == pytest.approx(-0.02, abs=1e-3)
-    # padding reaches past both charts, as one bake's would
-    assert (grouped.normal_object[grouped.coverage == 0] != 0).any(axis=-1).all()
+    # padding reaches past both charts, as one bake's would: the texel right of the plate's
+    # border copies the plate's last texel, a slanted normal (not the flat one of unbaked space)
+    empty = grouped.coverage == 0
+    assert empty[:, 26:31].all() and (grouped.coverage[:, 25] == 1).all()
+    np.testing.assert_array_equal(grouped.normal_object[:, 26], grouped.normal_object[:, 25])
+    assert np.abs(grouped.normal_object[:, 26, 0]).min() > 0.05
+    # default search distances are the whole low mesh's (2 % of its diagonal), not each part's
+    plain = bake_groups(groups, low, dataclasses.replace(config, front=None, rear=None, size=16))
+    assert plain.info["settings"]["front"] == pytest.approx(0.02 * low.diagonal())
 
 
 def test_unmatched_parts_and_tables(plate_and_lid):

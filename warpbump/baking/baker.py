@@ -20,7 +20,6 @@ result is the same bytes whatever the chunking.
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -34,7 +33,7 @@ from ..geometry.mesh import Mesh
 from ..geometry.tangents import compute_tangents, file_tangent_disagreement, resolved_basis
 from ..kernels import bake as bake_kernels
 from ..kernels import raster
-from ..runtime.device import build_mesh, resolve_device
+from ..runtime.device import available_host_memory, build_mesh, resolve_device
 from ..runtime.transfer import download, upload, upload_many
 from ..types import (
     BakePolicy,
@@ -355,17 +354,8 @@ def _check_memory(width: int, height: int, samples: int, dev) -> None:
 
 
 def _available_host_memory() -> int | None:
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError):
-        return None
+    """This machine's available memory in bytes (`runtime.device.available_host_memory`)."""
+    return available_host_memory()
 
 
 def _one_ray_per_thread(config: BakeConfig, cage: Mesh | None) -> bool:
@@ -618,7 +608,7 @@ def bake_warnings(info: dict) -> list[str]:
         n = uv["faces_outside_unit_square"]
         warnings.append(
             f"{n} face{'s' if n != 1 else ''} reach outside the [0, 1]² UV tile: what lies outside "
-            "is not baked (UDIM tiles are not supported)"
+            "is not baked" + ("" if "udim" in info else " (--udim bakes one map set per UDIM tile)")
         )
     return warnings
 

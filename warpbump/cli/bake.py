@@ -56,6 +56,12 @@ def add_parser(sub) -> None:
         "the high file's part of the same name (Bolt_low ↔ Bolt_high) only, so no part's rays meet "
         "another part's detail (default: none, one high mesh)",
     )
+    bk.add_argument(
+        "--udim",
+        action="store_true",
+        help="the low mesh's UVs spread over UDIM tiles: bake one map set per tile, into "
+        "OUT/1001, OUT/1002, … (tile 1001 + i + 10·j holds UVs [i, i+1) × [j, j+1))",
+    )
     add_up_flag(bk, "--high-up", "high")
     add_up_flag(bk, "--low-up", "low (and cage)")
     add_setting_flags(bk, BakeConfig)
@@ -94,6 +100,10 @@ def cmd_bake(args: argparse.Namespace) -> int:
     low = load_mesh(args.low, up=args.low_up)
     cage = load_mesh(args.cage, up=args.low_up) if args.cage else None
     meter = ProgressMeter("baking", enabled=not args.quiet)
+    if args.udim:
+        if args.groups != "none" or cage_paths is not None:
+            raise InputError("--udim cannot be combined with --groups or --write-cage yet")
+        return _bake_udim(high, low, config, cage, out, args, meter)
     if args.groups == "name":
         from ..baking.groups import bake_groups, match_by_name
         from ..io.meshes import mesh_parts
@@ -139,4 +149,25 @@ def cmd_bake(args: argparse.Namespace) -> int:
         )
     for warning in i["warnings"]:
         print(f"warpbump bake: warning: {warning}", file=sys.stderr)
+    return 0
+
+
+def _bake_udim(high, low, config, cage, out, args, meter) -> int:
+    """`bake --udim`: every tile baked first, then each written to OUT/<tile> (a whole maps
+    directory each, as `save_maps` writes one)."""
+    from ..baking.udim import bake_udim
+    from ..io.maps import save_maps
+
+    tiles = bake_udim(high, low, config, cage=cage, progress=meter.update)
+    meter.close()
+    for number, maps in tiles.items():
+        save_maps(maps, out / str(number), green=args.green, bit_depth=args.bit_depth, dither=args.dither)
+        i, u = maps.info, maps.info["udim"]
+        print(
+            f"{out / str(number)}: tile {number}, {u['faces']} faces, {i['width']}×{i['height']} × "
+            f"{i['samples_per_texel']} spp, coverage {i['coverage_percent']:.1f}%, "
+            f"miss {i['miss_percent']:.3f}%"
+        )
+        for warning in i["warnings"]:
+            print(f"warpbump bake: warning: tile {number}: {warning}", file=sys.stderr)
     return 0

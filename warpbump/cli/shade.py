@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..config import ShadeConfig
 from ..types import InputError
-from .common import HelpFormatter, add_setting_flags, add_up_flag, given_settings
+from .common import HelpFormatter, ProgressMeter, add_setting_flags, add_up_flag, given_settings
 
 
 def add_parser(sub) -> None:
@@ -120,9 +120,13 @@ def cmd_shade(args: argparse.Namespace) -> int:
         samples=args.samples,
     )
     config = ShadeConfig(**given_settings(args, ShadeConfig))
+    meter = None
     if config.mode == ShadingMode.GROUND_TRUTH:  # tens of seconds on a CPU for a large map
         print("building the ground truth's displaced micro-mesh ...", file=sys.stderr, flush=True)
-    image = shade(mesh, maps, camera, lights, config)
+        meter = ProgressMeter("micro-mesh", delay=0.0)
+    image = shade(mesh, maps, camera, lights, config, progress=meter.update if meter else None)
+    if meter is not None:
+        meter.close()
     files = [linear_to_srgb(image.color) if out.suffix.lower() == ".png" else image.color]
     if args.aovs:
         depth = np.where(np.isfinite(image.depth), image.depth, 0.0).astype(np.float32)
@@ -136,6 +140,19 @@ def cmd_shade(args: argparse.Namespace) -> int:
         f"{out}: {width}×{height} {config.mode.value} render in {1000 * image.info['seconds']:.1f} ms "
         f"on {image.info['device']} ({image.info['device_name']})"
     )
+    build = image.info.get("micro_mesh_build")
+    if build is not None:
+        estimate = build["estimate"]
+        print(
+            f"ground truth: a {image.info['micro_faces'] / 1e6:.2f} M-triangle micro-mesh built in "
+            f"{build['seconds']:.1f} s; estimated {estimate['host_bytes'] / 2**30:.2f} GiB of host memory"
+            + (
+                f" and {estimate['device_bytes'] / 2**30:.2f} GiB on the device"
+                if estimate["device_bytes"]
+                else ""
+            )
+            + f"; this process's peak resident memory {build['peak_resident_bytes'] / 2**30:.2f} GiB"
+        )
     for note in image.info.get("notes", []):
         print(f"note: {note}")
     return 0

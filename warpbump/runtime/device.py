@@ -94,3 +94,19 @@ def build_mesh(
         hint = " (this Warp build may lack cuBQL; use 'sah' or 'lbvh')" if used == "cubql" else ""
         raise InputError(f"Warp could not build a {used!r} BVH on {dev}: {exc}{hint}") from exc
     return mesh, used
+
+
+def available_host_memory() -> int | None:
+    """This machine's available memory in bytes (Linux's MemAvailable, else the free physical
+    pages), or None where neither can be read."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError):
+        return None

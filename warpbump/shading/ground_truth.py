@@ -36,6 +36,55 @@ _FITTED: dict[tuple, int] = {}
 # `base_barycentrics` works through this many faces at a time
 _CHUNK_FACES = 1 << 20
 
+MICRO_HOST_BYTES_PER_FACE = 750
+"""Host memory a micro-mesh takes while it is built, per triangle: the peak resident memory
+grew by 685–730 bytes a triangle building 0.26–7.0 M-triangle micro-meshes (planes and a UV
+sphere at 128²–512², subdivision 2) on the CPU device (`scripts/micro_mesh_memory.py`)."""
+MICRO_DEVICE_BYTES_PER_FACE = 200
+"""What a CUDA device holds per micro-mesh triangle (points, indices, UVs, the base frames and
+the BVH): an estimate from the arrays' sizes, not a measurement."""
+
+
+def micro_memory_estimate(faces: int, device_is_cuda: bool) -> tuple[int, int]:
+    """(host bytes, device bytes) the ground truth's micro-mesh of `faces` triangles needs
+    while it is built (`MICRO_HOST_BYTES_PER_FACE`, `MICRO_DEVICE_BYTES_PER_FACE`); on the CPU
+    device the device's share is host memory too, and is in the first number."""
+    host = faces * MICRO_HOST_BYTES_PER_FACE
+    return host, faces * MICRO_DEVICE_BYTES_PER_FACE if device_is_cuda else 0
+
+
+def check_micro_memory(faces: int, device) -> dict:
+    """The memory estimate of a micro-mesh of `faces` triangles on Warp `device`, as
+    ``{"faces", "host_bytes", "device_bytes", "host_available", "device_free"}``.
+
+    Raises:
+        InputError: before any allocation, when the estimate passes this machine's available
+            memory or the CUDA device's free memory.
+    """
+    from ..runtime.device import available_host_memory
+
+    host, dev_bytes = micro_memory_estimate(faces, device.is_cuda)
+    available = available_host_memory()
+    free = int(device.free_memory) if device.is_cuda else None
+    advice = "bake at a smaller size, or render ground_truth with micro_subdivision = 1"
+    if available is not None and host > available:
+        raise InputError(
+            f"ground truth: a {faces / 1e6:.1f} M-triangle micro-mesh needs about {host / 2**30:.1f} GiB "
+            f"of memory and this machine has {available / 2**30:.1f} GiB available: {advice}"
+        )
+    if free is not None and dev_bytes > free:
+        raise InputError(
+            f"ground truth: a {faces / 1e6:.1f} M-triangle micro-mesh needs about {dev_bytes / 2**30:.1f} "
+            f"GiB on {device.alias} and it has {free / 2**30:.1f} GiB free: {advice}"
+        )
+    return {
+        "faces": faces,
+        "host_bytes": host,
+        "device_bytes": dev_bytes,
+        "host_available": available,
+        "device_free": free,
+    }
+
 
 def estimated_micro_faces(
     base: Mesh, shape: tuple[int, int], subdivision: int, limit: float | None = None

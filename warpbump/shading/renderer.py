@@ -240,6 +240,7 @@ class Renderer:
         self.mesh = mesh
         self.maps = _check_maps(maps)
         self.micro_subdivision = micro_subdivision
+        self.progress = None  # progress(done, total) of slow first uses (the ground truth's build)
         dev = self.device
         h = self.maps.height
         # the texels' base points; heights over the smooth base where each texel has one face
@@ -354,6 +355,7 @@ class Renderer:
             info["micro_subdivision"] = micro["subdivision"]
             info["micro_faces"] = micro["mesh"].n_faces
             info["ground_truth_normals"] = micro["shading_normals"]
+            info["micro_mesh_build"] = micro["build"]
             if micro["subdivision"] < self.micro_subdivision:
                 rows, cols = self.maps.height.shape
                 info["notes"] = [
@@ -372,12 +374,27 @@ class Renderer:
         face and barycentrics on the low mesh, and ``normals`` is empty — else ``"micro_mesh"``,
         ``normals`` the micro-mesh's corner normals and ``frames`` the default struct."""
         if self._micro is None:
-            from .ground_truth import displaced_micro_mesh, displaced_micro_mesh_on_base, fitting_subdivision
+            import resource
+
+            from .ground_truth import (
+                check_micro_memory,
+                displaced_micro_mesh,
+                displaced_micro_mesh_on_base,
+                estimated_micro_faces,
+                fitting_subdivision,
+            )
 
             dev = self.device
+            started = time.perf_counter()
+            stage = self._micro_progress(4)
             subdivision = fitting_subdivision(
                 self.mesh, self.maps.height.shape, self.micro_subdivision, MAX_MICRO_FACES
             )
+            # refused here, before any large allocation, when it cannot fit
+            memory = check_micro_memory(
+                estimated_micro_faces(self.mesh, self.maps.height.shape, subdivision), dev
+            )
+            stage(1)
             args = (self.mesh, self.maps.height, self.maps.scale, self.maps.mid_level)
             kwargs = {"subdivision": subdivision, "wrap": self.maps.wrap, "device": dev}
             if self.smooth_base:  # the same surface, over the smooth base: no ridge at low edges
@@ -390,6 +407,7 @@ class Renderer:
             frames.use_normal_map = int(self.maps.normal_tangent is not None)
             if frames.use_normal_map:
                 m, base_barycentrics = displaced_micro_mesh_on_base(*args, **kwargs)
+                stage(2)
                 frames.base_faces = wp.array(m.face_polygons.astype(np.int32), dtype=wp.int32, device=dev)
                 frames.base_barycentrics = wp.array(
                     base_barycentrics.reshape(-1, 2).astype(np.float32), dtype=wp.vec2, device=dev
@@ -409,6 +427,7 @@ class Renderer:
                 normals = wp.array(
                     m.corner_normals.reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=dev
                 )
+            stage(3)
             points = wp.array(m.positions.astype(np.float32), dtype=wp.vec3, device=dev)
             indices = wp.array(m.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev)
             self._micro = {
@@ -424,13 +443,34 @@ class Renderer:
                 "offset": float(1e-5 * max(m.diagonal(), 1e-12)),
                 "subdivision": subdivision,
             }
+            wp.synchronize_device(dev)
+            stage(4)
+            # ru_maxrss is in KiB on Linux: the process's peak so far, which the build sets
+            self._micro["build"] = {
+                "seconds": time.perf_counter() - started,
+                "estimate": memory,
+                "peak_resident_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+            }
         return self._micro
 
+    def _micro_progress(self, stages: int):
+        """progress(done, stages) for the micro-mesh's build, to `self.progress` if it is set."""
 
-def shade(mesh: Mesh, maps: SurfaceMaps, camera: Camera, lights, config: ShadeConfig | None = None) -> Image:
-    """Render `mesh` with `maps` in `config.mode` (one-shot form of `Renderer`)."""
+        def stage(done: int) -> None:
+            if self.progress is not None:
+                self.progress(done, stages)
+
+        return stage
+
+
+def shade(
+    mesh: Mesh, maps: SurfaceMaps, camera: Camera, lights, config: ShadeConfig | None = None, *, progress=None
+) -> Image:
+    """Render `mesh` with `maps` in `config.mode` (one-shot form of `Renderer`); `progress`:
+    progress(done, total) of the ground truth's micro-mesh build."""
     config = config or ShadeConfig()
     renderer = Renderer(mesh, maps, device=config.device, micro_subdivision=config.micro_subdivision)
+    renderer.progress = progress
     return renderer.render(camera, list(lights), config)
 
 
