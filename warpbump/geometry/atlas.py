@@ -319,6 +319,15 @@ def rasterize_texels(
     )
 
 
+def chart_map(mesh: Mesh, width: int, height: int | None = None, *, device: str | None = None) -> np.ndarray:
+    """(H, W) int32 `uv_charts` label of the face over each texel's first sample (border texels
+    included), -1 where no face is."""
+    texels = rasterize_texels(mesh, width, height, device=device)
+    chart, _ = uv_charts(mesh)
+    face = texels.face[..., 0]
+    return np.where(face >= 0, chart[np.maximum(face, 0)], -1).astype(np.int32)
+
+
 # ------------------------------------------------------------------------------- overlaps
 @dataclass(frozen=True)
 class OverlapReport:

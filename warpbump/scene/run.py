@@ -93,7 +93,7 @@ def _run(scene: Scene, options: RunOptions, say: Progress, out: Path) -> dict:
         report["renders"] = _render_all(scene, renderer, lights, modes, out, artefacts, options, renders, say)
         timings["render"] = time.perf_counter() - t
         if "ground_truth" in modes and len(modes) > 1:
-            report["errors"] = _errors(renders, maps)
+            report["errors"] = _errors(renders, maps, meshes[scene.render.mesh], device)
             if "report" in artefacts:
                 report["errors_markdown"] = True
 
@@ -318,16 +318,22 @@ def _write_aovs(stem: Path, img) -> None:
     write_image(f"{stem}_shadow.exr", img.shadow)
 
 
-def _errors(renders, maps) -> dict:
+def _errors(renders, maps, mesh, device) -> dict:
+    """Every mode's metrics against the ground truth, per view; UV errors within one chart of
+    `mesh`'s atlas, the share of hits in another chart apart."""
+    from ..geometry.atlas import chart_map
     from ..shading.compare import compare
 
     h, w = maps.height.shape
+    charts = chart_map(mesh, w, h, device=device)
     out = {}
     for view, images in renders.items():
         gt = images.get("ground_truth")
         if gt is None:
             continue
-        out[view] = {m: compare(img, gt, (w, h)) for m, img in images.items() if m != "ground_truth"}
+        out[view] = {
+            m: compare(img, gt, (w, h), charts=charts) for m, img in images.items() if m != "ground_truth"
+        }
         out[view]["ground_truth"] = {"seconds": gt.info["seconds"]}
     return out
 

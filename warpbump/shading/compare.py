@@ -5,6 +5,9 @@ Metrics, each over the pixels where both images see the surface:
 * PSNR of the linear colour (peak 1.0), and mean ꟻLIP (NVIDIA's `flip-evaluator`, LDR, on the
   colours clipped to [0, 1] and taken as linear) when that package is installed;
 * hit-UV error in texels of the height map: |uv − uv_ref| · (W, H), mean and 95th percentile;
+  given the atlas's chart labels, over the pixels whose two UVs lie in one chart only (across a
+  UV seam one surface point has two UVs, a whole atlas apart), with the share of pixels whose
+  UVs lie in different charts reported apart (``uv_cross_chart``);
 * shadow agreement: the fraction of pixels where the mode's binary visibility of the first light
   (> 0.5) equals the reference's; given that light's direction, a pixel counts as lit only
   where its shading normal also faces the light (a light behind the normal adds nothing,
@@ -41,10 +44,14 @@ def compare(
     *,
     light: tuple[float, float, float] | None = None,
     chart: np.ndarray | None = None,
+    charts: np.ndarray | None = None,
 ) -> dict:
     """Metrics of `image` against `reference` (see the module docstring). `light`: the first
     light's direction (towards it), for the lit test; `chart`: (H, W) bool mask of the texels
-    inside the atlas's charts (a bake's ``coverage > 0``)."""
+    inside the atlas's charts (a bake's ``coverage > 0``); `charts`: (H, W) int chart label of
+    each texel, −1 outside every chart (`geometry.atlas.chart_map`), which also gives the mask."""
+    if chart is None and charts is not None:
+        chart = charts >= 0
     both = image.hit & reference.hit
     out: dict = {"pixels": int(both.sum())}
     if not both.any():
@@ -59,8 +66,14 @@ def compare(
         # wrap-around: a UV error of almost a whole texture is a tiny error on a tiling map
         duv = (duv + [w / 2, h / 2]) % [w, h] - [w / 2, h / 2]
         err = np.linalg.norm(duv, axis=-1)
-        out["uv_error_texels_mean"] = float(err.mean())
-        out["uv_error_texels_p95"] = float(np.percentile(err, 95))
+        if charts is not None:  # compare UVs only within one chart; count the others apart
+            same = _chart_at(charts, image.uv[both]) == _chart_at(charts, reference.uv[both])
+            same &= _chart_at(charts, reference.uv[both]) >= 0
+            out["uv_cross_chart"] = float(np.mean(~same))
+            err = err[same]
+        if len(err):
+            out["uv_error_texels_mean"] = float(err.mean())
+            out["uv_error_texels_p95"] = float(np.percentile(err, 95))
     lit_ref = _lit(reference, both, light)
     lit = _lit(image, both, light)
     out["shadow_agreement"] = float(np.mean(lit == lit_ref))
@@ -83,16 +96,22 @@ def _lit(image: Image, pixels: np.ndarray, light) -> np.ndarray:
     return lit
 
 
+def _chart_at(charts: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """The chart label of the texel (nearest, clamped to the map) under each (N, 2) uv."""
+    rows, cols = charts.shape
+    uv = np.asarray(uv, dtype=np.float64)
+    col = np.clip(np.floor(uv[:, 0] * cols), 0, cols - 1).astype(int)
+    row = np.clip(np.floor((1.0 - uv[:, 1]) * rows), 0, rows - 1).astype(int)
+    return charts[row, col]
+
+
 def off_chart_share(image: Image, chart: np.ndarray) -> float:
     """The share of `image`'s hit pixels whose UV (nearest texel, clamped to the map) lies outside
     every chart of the (H, W) bool mask `chart`."""
     uv = image.uv[image.hit].astype(np.float64)
     if not len(uv):
         return 0.0
-    rows, cols = chart.shape
-    col = np.clip(np.floor(uv[:, 0] * cols), 0, cols - 1).astype(int)
-    row = np.clip(np.floor((1.0 - uv[:, 1]) * rows), 0, rows - 1).astype(int)
-    return float(np.mean(~chart[row, col]))
+    return float(np.mean(~_chart_at(chart, uv).astype(bool)))
 
 
 def _flip(image: Image, reference: Image, both: np.ndarray) -> float | None:
@@ -137,11 +156,14 @@ def mode_errors(
         )
     }
     h, w = renderer.maps.height.shape
+    from ..geometry.atlas import chart_map
+
+    charts = chart_map(renderer.mesh, w, h, device=renderer.device.alias)
     metrics = {}
     for mode in modes:
         img = renderer.render(camera, lights, dataclasses.replace(config, mode=mode))
         images[ShadingMode(mode).value] = img
-        metrics[ShadingMode(mode).value] = compare(img, images["ground_truth"], (w, h))
+        metrics[ShadingMode(mode).value] = compare(img, images["ground_truth"], (w, h), charts=charts)
     metrics["ground_truth"] = {"seconds": images["ground_truth"].info["seconds"]}
     return metrics, images
 
@@ -157,6 +179,7 @@ def markdown_table(metrics: dict[str, dict], title: str = "") -> str:
             lambda m: f"{m['uv_error_texels_mean']:.3f} / {m['uv_error_texels_p95']:.3f}",
             "uv_error_texels_mean",
         ),
+        ("UVs in another chart", lambda m: f"{100 * m['uv_cross_chart']:.2f}%", "uv_cross_chart"),
         ("shadow agreement", lambda m: f"{100 * m['shadow_agreement']:.1f}%", "shadow_agreement"),
         ("false shadows", lambda m: f"{100 * m['false_shadows']:.2f}%", "false_shadows"),
         ("false lights", lambda m: f"{100 * m['false_lights']:.2f}%", "false_lights"),
