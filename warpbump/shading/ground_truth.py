@@ -39,10 +39,12 @@ _CHUNK_FACES = 1 << 20
 MICRO_HOST_BYTES_PER_FACE = 750
 """Host memory a micro-mesh takes while it is built, per triangle: the peak resident memory
 grew by 685–730 bytes a triangle building 0.26–7.0 M-triangle micro-meshes (planes and a UV
-sphere at 128²–512², subdivision 2) on the CPU device (`scripts/micro_mesh_memory.py`)."""
+sphere at 128²–512², subdivision 2) for the CPU device on this project's 2-core machine, and by
+684–718 for an H100 on its host (`scripts/micro_mesh_memory.py`)."""
 MICRO_DEVICE_BYTES_PER_FACE = 200
 """What a CUDA device holds per micro-mesh triangle (points, indices, UVs, the base frames and
-the BVH): an estimate from the arrays' sizes, not a measurement."""
+the BVH): its free memory fell by 182–192 bytes a triangle building 1.0–7.0 M-triangle
+micro-meshes on an H100 (`scripts/micro_mesh_memory.py --device cuda:0`)."""
 
 
 def micro_memory_estimate(faces: int, device_is_cuda: bool) -> tuple[int, int]:
