@@ -134,7 +134,8 @@ def test_tests_naming_the_module_run_first(mc):
     order = mc.ordered_test_files(ROOT, "warpbump/kernels/bake.py")
     # every test file runs but this one, which any mutated tree fails by construction
     assert sorted(order) == [f for f in mc.list_test_files(ROOT) if f != "tests/test_mutants.py"]
-    assert order[0] == "tests/test_bake.py"
+    # test_ao.py and test_bake.py name warpbump.kernels.bake outright: they come first, in order
+    assert order[:2] == ["tests/test_ao.py", "tests/test_bake.py"]
 
 
 def test_copy_import_guard(mc, tmp_path):

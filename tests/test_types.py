@@ -83,8 +83,12 @@ def test_values_are_the_names_users_write():
         "miss",
         "horizon",
         "skew",
+        "ao",
+        "bent_normal_tangent",
+        "bent_normal_object",
     )
-    assert set(types.DEFAULT_MAPS) == set(types.values(MapName)) - {"horizon", "skew"}
+    optional = {"horizon", "skew", "ao", "bent_normal_tangent", "bent_normal_object"}
+    assert set(types.DEFAULT_MAPS) == set(types.values(MapName)) - optional
     assert BakePolicy.NEAREST == "nearest"  # str enums compare equal to what a scene says
     assert kernel_id(BakePolicyId, BakePolicy("nearest")) == 0
 

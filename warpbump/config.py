@@ -275,6 +275,21 @@ class BakeConfig:
     )
     auto_uv: bool = setting(False, "unwrap a low mesh without UVs (xatlas) instead of refusing")
     horizon_directions: int = setting(8, "azimuths of the horizon map", lo=1, hi=64, flag=None)
+    ao_rays: int = setting(64, "ambient occlusion rays per sample", lo=1, hi=4096)
+    ao_distance: float | None = setting(
+        None,
+        "how far an ambient occlusion ray looks, mesh units",
+        lo=0,
+        lo_open=True,
+        default_doc="10 % of the low mesh's bounding-box diagonal",
+    )
+    ao_spread: float = setting(
+        90.0,
+        "half-angle of the cone of ambient occlusion rays, degrees (90: the hemisphere)",
+        lo=0,
+        lo_open=True,
+        hi=90,
+    )
     horizon_distance: int = setting(32, "how far the horizon search looks, texels", lo=1, hi=4096)
     device: str | None = setting(
         None, "Warp device of the bake", kind=Kind.DEVICE, default_doc="Warp's default"

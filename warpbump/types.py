@@ -187,10 +187,14 @@ class MapName(str, enum.Enum):
     MISS = "miss"
     HORIZON = "horizon"
     SKEW = "skew"
+    AO = "ao"
+    BENT_NORMAL_TANGENT = "bent_normal_tangent"
+    BENT_NORMAL_OBJECT = "bent_normal_object"
 
 
 DEFAULT_MAPS: tuple[str, ...] = ("normal_tangent", "normal_object", "height", "coverage", "miss")
-"""The maps a bake produces unless asked otherwise: all but the horizon and skew maps."""
+"""The maps a bake produces unless asked otherwise: all but the horizon, skew, ambient occlusion
+and bent normal maps."""
 
 
 @dataclass(frozen=True)

@@ -83,6 +83,9 @@ class MapSet:
         horizon: (H, W, K) horizon elevation angles in radians (K directions) or None.
         skew: (H, W) degrees between each texel's ray direction and the low mesh's shading
             normal (the slant its detail is projected at; `ray_normals` decides it), or None.
+        ao: (H, W) ambient occlusion of the high surface, 1 = open (`kernels.bake`'s occlusion
+            rays), or None; bent_normal_tangent / bent_normal_object: (H, W, 3) unit mean
+            unoccluded directions in the low tangent frame / object space, or None.
         info: settings, ranges, statistics and timings (the JSON sidecar).
         unwrapped_low: the low mesh with the UV atlas the maps were baked in, when the bake made
             that atlas (`auto_uv`); None when the low mesh brought its own UVs.
@@ -99,6 +102,9 @@ class MapSet:
     fallback: np.ndarray
     horizon: np.ndarray | None = None
     skew: np.ndarray | None = None
+    ao: np.ndarray | None = None
+    bent_normal_tangent: np.ndarray | None = None
+    bent_normal_object: np.ndarray | None = None
     info: dict = field(default_factory=dict)
     unwrapped_low: Mesh | None = None
     low_with_tangents: Mesh | None = None
@@ -161,6 +167,8 @@ def bake(
         "texel_size": wp.empty((height, width), dtype=float, device=dev),
     }
     low_arrays["texel_size"] = wp.array(_face_texel_size(low, width, height), dtype=float, device=dev)
+    occlusion, occlusion_images = _occlusion(config, maps, low, width, height, dev)
+    out.update(ao=occlusion_images.ao, bent_os=occlusion_images.bent_os, bent_ts=occlusion_images.bent_ts)
     uv_layout = UVRasterizer(low, width, height, config.samples, dev)
     cage_wp = low_arrays["cage"]
     use_cage = int(cage is not None)
@@ -208,6 +216,8 @@ def bake(
         chunk_texels=chunk_texels,
         order=order,
         stages=stages,
+        occlusion=occlusion,
+        occlusion_images=occlusion_images,
     )
     pooled = threads > 1 and len(chunks) > 1  # CPU worker threads allocate their own buffers
     if not pooled:
@@ -275,6 +285,35 @@ def bake(
     )
     result.info["warnings"] = bake_warnings(result.info)
     return result
+
+
+OCCLUSION_MAPS = ("ao", "bent_normal_tangent", "bent_normal_object")
+DEFAULT_AO_DISTANCE_FRACTION = 0.1  # of the low mesh's bounding-box diagonal
+
+
+def _occlusion(config: BakeConfig, maps, low: Mesh, width: int, height: int, dev):
+    """The occlusion rays' settings (`kernels.bake.OcclusionSettings`; none unless an occlusion
+    map is asked for) and their output images ((1, 1) placeholders when none is)."""
+    settings = bake_kernels.OcclusionSettings()
+    wanted = any(m in maps for m in OCCLUSION_MAPS)
+    settings.rays = int(config.ao_rays) if wanted else 0
+    settings.sin2_spread = float(np.sin(np.radians(config.ao_spread)) ** 2)
+    settings.distance = float(ao_distance(low, config))
+    settings.offset = float(1e-5 * max(low.diagonal(), 1e-12))  # float32 self-intersection guard
+    shape = (height, width) if wanted else (1, 1)
+    images = bake_kernels.OcclusionImages()
+    images.ao = wp.ones(shape, dtype=float, device=dev)
+    images.bent_os = wp.zeros(shape, dtype=wp.vec3, device=dev)
+    images.bent_ts = wp.zeros(shape, dtype=wp.vec3, device=dev)
+    return settings, images
+
+
+def ao_distance(low: Mesh, config: BakeConfig) -> float:
+    """How far the occlusion rays look: `BakeConfig.ao_distance`, or 10 % of the low mesh's
+    bounding-box diagonal."""
+    if config.ao_distance is not None:
+        return float(config.ao_distance)
+    return DEFAULT_AO_DISTANCE_FRACTION * low.diagonal()
 
 
 def _high_normals_used(config: BakeConfig, high: Mesh) -> str:
@@ -634,13 +673,18 @@ def _finish(out, low, config, maps, front, rear, width, height, dev) -> tuple[Ma
         "normal_ts": pad(out["normal_ts"]) if "normal_tangent" in maps else None,
         "normal_os": pad(out["normal_os"]) if "normal_object" in maps else None,
         "height": pad(out["height"]) if ("height" in maps or "horizon" in maps) else None,
+        "ao": pad(out["ao"]) if "ao" in maps else None,
+        "bent_ts": pad(out["bent_ts"]) if "bent_normal_tangent" in maps else None,
+        "bent_os": pad(out["bent_os"]) if "bent_normal_object" in maps else None,
     }
     wp.synchronize_device(dev)
     t_device = time.perf_counter()
     host = {k: (download(v) if v is not None else None) for k, v in padded.items()}
     # texels no face covers and the padding did not reach hold the flat normal (0, 0, 1), as in
     # Blender's and xNormal's maps (128, 128, 255 in 8 bits), not the zero vector
-    normal_ts, normal_os = (_flat_where_empty(host[k]) for k in ("normal_ts", "normal_os"))
+    normal_ts, normal_os, bent_ts, bent_os = (
+        _flat_where_empty(host[k]) for k in ("normal_ts", "normal_os", "bent_ts", "bent_os")
+    )
     height_map = host["height"]
     coverage = download(out["coverage"])
     status = download(out["status"])
@@ -687,8 +731,17 @@ def _finish(out, low, config, maps, front, rear, width, height, dev) -> tuple[Ma
         miss=miss,
         fallback=fallback,
         horizon=horizon,
+        ao=host["ao"],
+        bent_normal_tangent=bent_ts,
+        bent_normal_object=bent_os,
         info=info,
     )
+    if any(m in maps for m in OCCLUSION_MAPS):
+        info["ao"] = {
+            "rays_per_sample": config.ao_rays,
+            "distance": ao_distance(low, config),
+            "spread_degrees": config.ao_spread,
+        }
     return result, rays
 
 

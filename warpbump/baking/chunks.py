@@ -1,6 +1,7 @@
 """The bake's wavefront, one chunk of tile rows at a time (the host side of `kernels.bake`):
 locate every sub-sample in the UV atlas, trace its rays, reduce each texel's samples, repair the
-texels with misses. `ChunkLaunches.run` makes a chunk's four launches; `run_chunks` schedules
+texels with misses, and cast the occlusion rays when an occlusion map is asked for.
+`ChunkLaunches.run` makes a chunk's four (or five) launches; `run_chunks` schedules
 the chunks (CPU worker threads, or one CUDA stream kept busy). The block sizes and the sample
 layout are tuned on an H100 (docs/benchmarks/history.md); results do not depend on them, and
 the benchmark's sweeps set them here (`scripts/bench_all.py`)."""
@@ -73,6 +74,8 @@ class ChunkLaunches:
     chunk_texels: int
     order: bake_kernels.SampleOrder
     stages: StageTimer
+    occlusion: Any = None  # kernels.bake.OcclusionSettings (rays 0: no occlusion maps)
+    occlusion_images: Any = None  # kernels.bake.OcclusionImages
     local: threading.local = field(default_factory=threading.local)
 
     def preallocate(self) -> None:
@@ -184,6 +187,16 @@ class ChunkLaunches:
                 outputs=[self.images],
                 device=self.dev,
             )
+        if self.occlusion is not None and self.occlusion.rays > 0:
+            with self.stages.time("occlusion"):
+                wp.launch(
+                    bake_kernels.occlusion_texels_kernel,
+                    dim=texels,
+                    inputs=[*texel_in[:3], face, bary, rays, self.sources, self.occlusion],
+                    outputs=[self.images, self.occlusion_images],
+                    device=self.dev,
+                    block_dim=TEXEL_BLOCK_DIM,
+                )
         return min(self.height, (tile_row0 + n_tile_rows) * self.tile) - tile_row0 * self.tile
 
 

@@ -29,6 +29,8 @@ class Encoding(str, enum.Enum):
     """Float EXR in mesh units, plus a normalised 16-bit PNG whose range bake.json records."""
     ANGLES = "angles"
     """Float EXR in radians, four directions per RGBA file (``horizon_<first>_<last>.exr``)."""
+    UNIT = "unit"
+    """Values in [0, 1] as a 16-bit grey linear PNG."""
     DEGREES = "degrees"
     """Float EXR in degrees, plus an 8-bit grey PNG preview (255 = `DEGREES_PREVIEW_MAX`°)."""
 
@@ -68,6 +70,9 @@ MAP_FILES: tuple[MapFile, ...] = (
     MapFile("fallback", "fallback.png", Encoding.MASK, setting="closest_if_miss"),
     MapFile(MapName.HORIZON, "horizon", Encoding.ANGLES),
     MapFile(MapName.SKEW, "skew.exr", Encoding.DEGREES),
+    MapFile(MapName.AO, "ao.png", Encoding.UNIT),
+    MapFile(MapName.BENT_NORMAL_TANGENT, "bent_normal_tangent.png", Encoding.NORMALS, green=True),
+    MapFile(MapName.BENT_NORMAL_OBJECT, "bent_normal_object.png", Encoding.NORMALS),
 )
 """Every file a bake writes, in the order it writes them; `save_maps` and `load_maps` follow it."""
 
@@ -183,6 +188,13 @@ DEGREES_PREVIEW_MAX = 45.0
 projects detail at twice its size or more."""
 
 
+_SHADED_NORMAL_MAPS = ("normal_tangent", "normal_object")  # the normal maps SurfaceMaps reads
+
+
+def _write_unit(row, data, put, info, **_) -> None:
+    put(row.file, np.clip(data, 0.0, 1.0), bit_depth=16)
+
+
 def _write_degrees(row, data, put, info, **_) -> None:
     put(row.file, data.astype(np.float32))
     preview = row.file.rsplit(".", 1)[0] + ".png"
@@ -196,6 +208,7 @@ _WRITERS = {
     Encoding.SIGNED_DISTANCE: _write_signed_distance,
     Encoding.ANGLES: _write_angles,
     Encoding.DEGREES: _write_degrees,
+    Encoding.UNIT: _write_unit,
 }
 
 
@@ -333,7 +346,7 @@ def _load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None 
     normal_maps = {  # the NORMALS rows of MAP_FILES, decoded (tangent ones in the bake's green)
         row.field: normals(row.file, green if row.green else "gl")
         for row in MAP_FILES
-        if row.encoding == Encoding.NORMALS
+        if row.encoding == Encoding.NORMALS and row.field in _SHADED_NORMAL_MAPS
     }
     return SurfaceMaps.from_signed_height(
         h,

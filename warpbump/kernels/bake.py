@@ -164,6 +164,16 @@ def low_ray_normal(ray_normals: wp.array(dtype=wp.vec3), f: int, b: wp.vec2f) ->
 
 
 @wp.func
+def high_face_normal(high: wp.uint64, f: int) -> wp.vec3:
+    """Unit geometric normal of high face f (its winding)."""
+    mq = wp.mesh_get(high)
+    a = mq.points[mq.indices[3 * f]]
+    b = mq.points[mq.indices[3 * f + 1]]
+    c = mq.points[mq.indices[3 * f + 2]]
+    return wp.normalize(wp.cross(b - a, c - a))
+
+
+@wp.func
 def high_normal(
     high: wp.uint64, high_normals: wp.array(dtype=wp.vec3), face_normals: int, f: int, u: float, v: float
 ) -> wp.vec3:
@@ -171,11 +181,7 @@ def high_normal(
     normals, or the geometric face normal."""
     hc = 3 * f
     if face_normals != 0:
-        mq = wp.mesh_get(high)
-        a = mq.points[mq.indices[hc]]
-        b = mq.points[mq.indices[hc + 1]]
-        c = mq.points[mq.indices[hc + 2]]
-        return wp.normalize(wp.cross(b - a, c - a))
+        return high_face_normal(high, f)
     return wp.normalize(
         high_normals[hc] * u + high_normals[hc + 1] * v + high_normals[hc + 2] * (1.0 - u - v)
     )
@@ -568,8 +574,16 @@ def add_sample(
         sums.n_hit += 1
     sums.sum_h += hit.height
     nh = high_normal(src.high, src.high_normals, src.face_normals, hit.face, hit.u, hit.v)
+    sums.sum_os += nh
+    sums.sum_ts += world_to_tangent(low_frame(src, f, b), nh)
+    return sums
+
+
+@wp.func
+def low_frame(src: NormalSources, f: int, b: wp.vec2f) -> wp.mat33:
+    """The low mesh's per-pixel tangent frame (rows T, B, N) at barycentrics b of face f."""
     c = 3 * f
-    frame = interpolate_frame(
+    return interpolate_frame(
         src.frame_normals[c],
         src.frame_normals[c + 1],
         src.frame_normals[c + 2],
@@ -579,9 +593,6 @@ def add_sample(
         b[0],
         b[1],
     )
-    sums.sum_os += nh
-    sums.sum_ts += world_to_tangent(frame, nh)
-    return sums
 
 
 @wp.func
@@ -884,3 +895,139 @@ def ray_skew_kernel(
     if count > 0:
         total /= float(count)
     skew[y, x] = total
+
+
+# ------------------------------------------------------------------------ ambient occlusion
+@wp.struct
+class OcclusionSettings:
+    """Ambient occlusion's rays: `rays` per sample (0: none), cosine-weighted inside a cone of
+    half-angle θs about the high surface's normal (`sin2_spread` = sin² θs; 1 = the hemisphere),
+    each looking `distance` mesh units far, from `offset` off the surface."""
+
+    rays: int
+    sin2_spread: float
+    distance: float
+    offset: float
+
+
+@wp.struct
+class OcclusionImages:
+    """The occlusion bake's per-texel outputs, (H, W): ambient occlusion (1 = open), and the
+    bent normal (mean unoccluded direction) in object space and in the low tangent frame."""
+
+    ao: wp.array2d(dtype=float)
+    bent_os: wp.array2d(dtype=wp.vec3)
+    bent_ts: wp.array2d(dtype=wp.vec3)
+
+
+@wp.func
+def radical_inverse_2(i: int) -> float:
+    """Van der Corput's radical inverse of i in base 2 (the bits of i mirrored about the point)."""
+    bits = wp.uint32(i)
+    bits = (bits << wp.uint32(16)) | (bits >> wp.uint32(16))
+    bits = ((bits & wp.uint32(0x55555555)) << wp.uint32(1)) | ((bits & wp.uint32(0xAAAAAAAA)) >> wp.uint32(1))
+    bits = ((bits & wp.uint32(0x33333333)) << wp.uint32(2)) | ((bits & wp.uint32(0xCCCCCCCC)) >> wp.uint32(2))
+    bits = ((bits & wp.uint32(0x0F0F0F0F)) << wp.uint32(4)) | ((bits & wp.uint32(0xF0F0F0F0)) >> wp.uint32(4))
+    bits = ((bits & wp.uint32(0x00FF00FF)) << wp.uint32(8)) | ((bits & wp.uint32(0xFF00FF00)) >> wp.uint32(8))
+    return float(bits) * 2.3283064365386963e-10
+
+
+@wp.func
+def sample_rotation(x: int, y: int, s: int) -> wp.vec2:
+    """A per-(texel, sample) shift in [0, 1)² of the ray set (Cranley–Patterson rotation), from a
+    hash of where the sample is, not of how the bake was chunked: the same bytes every run."""
+    state = wp.rand_init(x * 73856093 + y * 19349663, s)
+    return wp.vec2(wp.randf(state), wp.randf(state))
+
+
+@wp.func
+def occlusion_direction(n: wp.vec3, r: int, n_rays: int, shift: wp.vec2, sin2_spread: float) -> wp.vec3:
+    """Ray r of `n_rays` about unit n: the shifted Hammersley point ((r + ½)/N, φ₂(r)) mapped
+    cosine-weighted into the cone (sin²θ uniform in [0, sin2_spread], Malley's method)."""
+    u1 = (float(r) + 0.5) / float(n_rays) + shift[0]
+    u1 = u1 - wp.floor(u1)
+    u2 = radical_inverse_2(r) + shift[1]
+    u2 = u2 - wp.floor(u2)
+    s2 = u1 * sin2_spread
+    sin_t = wp.sqrt(s2)
+    cos_t = wp.sqrt(wp.max(1.0 - s2, 0.0))
+    phi = 6.283185307179586 * u2
+    t = perpendicular(n)
+    b = wp.cross(n, t)
+    return t * (sin_t * wp.cos(phi)) + b * (sin_t * wp.sin(phi)) + n * cos_t
+
+
+@wp.kernel
+def occlusion_texels_kernel(
+    n_samples: int,
+    tile_row0: int,
+    order: SampleOrder,
+    sample_face: wp.array(dtype=wp.int32),
+    sample_bary: wp.array(dtype=wp.vec2f),
+    rays: RaySlots,
+    src: NormalSources,
+    settings: OcclusionSettings,
+    images: TexelImages,
+    occlusion: OcclusionImages,
+):
+    """One thread per texel of the chunk: from each sample's hit on the high mesh (its main
+    search's; a sample only the repair pass found is left out), `settings.rays` rays into the
+    cone about the high surface's shading normal; a ray below the hit face's own plane counts as
+    occluded. AO is the texel's mean unoccluded share (cosine-weighted: the open share of the
+    irradiance from a uniform sky), the bent normal the mean of its samples' unit mean
+    unoccluded directions (the shading normal where none is open). Adds its rays to the
+    texel's ray count. Texels without a hit keep AO 1 and zero bent normals."""
+    i = wp.tid()
+    img_h = occlusion.ao.shape[0]
+    img_w = occlusion.ao.shape[1]
+    xy = tile_texel(i, tile_row0, img_w, order.morton)
+    x = xy[0]
+    y = xy[1]
+    if x >= img_w or y >= img_h:
+        return
+    open_sum = float(0.0)
+    bent_os = wp.vec3(0.0, 0.0, 0.0)
+    bent_ts = wp.vec3(0.0, 0.0, 0.0)
+    count = int(0)
+    cast = int(0)
+    for s in range(n_samples):
+        k = sample_slot(i, s, n_samples, order.lanes)
+        f = sample_face[k]
+        if f < 0:
+            continue
+        hit = nearer_ray_hit(rays, k)
+        if hit.face < 0:
+            continue
+        p = wp.mesh_eval_position(src.high, hit.face, hit.u, hit.v)
+        n = high_normal(src.high, src.high_normals, src.face_normals, hit.face, hit.u, hit.v)
+        ng = high_face_normal(src.high, hit.face)
+        if wp.dot(ng, n) < 0.0:
+            ng = -ng
+        origin = p + ng * settings.offset
+        shift = sample_rotation(x, y, s)
+        seen = int(0)
+        direction_sum = wp.vec3(0.0, 0.0, 0.0)
+        for r in range(settings.rays):
+            d = occlusion_direction(n, r, settings.rays, shift, settings.sin2_spread)
+            if wp.dot(d, ng) > 0.0:
+                cast += 1
+                q = wp.mesh_query_ray(src.high, origin, d, settings.distance)
+                if not q.result:
+                    seen += 1
+                    direction_sum += d
+        open_sum += float(seen) / float(settings.rays)
+        bent = n
+        if seen > 0:
+            bent = wp.normalize(direction_sum)
+        bent_os += bent
+        bent_ts += world_to_tangent(low_frame(src, f, sample_bary[k]), bent)
+        count += 1
+    ao = float(1.0)
+    if count > 0:
+        ao = open_sum / float(count)
+        bent_os = wp.normalize(bent_os)
+        bent_ts = wp.normalize(bent_ts)
+    occlusion.ao[y, x] = ao
+    occlusion.bent_os[y, x] = bent_os
+    occlusion.bent_ts[y, x] = bent_ts
+    images.rays[y, x] = images.rays[y, x] + cast
