@@ -116,7 +116,8 @@ def test_inside_a_dome_nothing_is_open(device):
 def test_occlusion_is_the_same_bytes_for_any_chunking(device):
     """The ray sets rotate with where a sample is, not with how the bake was cut into launches."""
     w, d = 0.5, 0.25
-    a = bake(_trench(w, d), procedural.plane(1.0, 1), config(device=device, ao_rays=32))
+    # one launch of all 48 rows against six of 8 rows: every texel's index in its launch differs
+    a = bake(_trench(w, d), procedural.plane(1.0, 1), config(device=device, ao_rays=32, chunk_rows=48))
     b = bake(
         _trench(w, d), procedural.plane(1.0, 1), config(device=device, ao_rays=32, chunk_rows=8, threads=1)
     )

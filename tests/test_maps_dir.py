@@ -31,8 +31,10 @@ def test_a_save_writes_the_table_in_its_order_and_a_load_reads_it_back(tmp_path)
             expected += [f"{row.file}_0_3.exr", f"{row.file}_4_5.exr"]  # 6 directions: 4 + 2
         elif row.encoding == Encoding.SIGNED_DISTANCE:
             expected += [row.file, "height_normalized.png"]
-        elif row.encoding == Encoding.DEGREES:
+        elif row.encoding == Encoding.DEGREES or row.encoding == Encoding.CURVATURE:
             expected += [row.file, row.file.replace(".exr", ".png")]
+        elif row.encoding == Encoding.POSITION:
+            expected += [row.file, row.file.replace(".exr", "_normalized.png")]
         else:
             expected.append(row.file)
     assert written == [*expected, "low_with_tangents.glb", "bake.json"]

@@ -187,6 +187,7 @@ def test_every_bake_setting_and_the_size_override_invalidate_the_cached_maps(tmp
         "green": "dx", "tangent_basis": "averaged_tbn", "device": "cuda:0", "chunk_rows": 8,
         "threads": 1, "bvh_constructor": "median", "bvh_leaf_size": 4, "samples": 4,
         "ray_normals": "mesh", "height_range": 99.0, "groups": "name", "ao_distance": 0.5, "ao_spread": 45.0,
+        "thickness_distance": 0.5, "curvature_range": 3.0,
     }  # fmt: skip
     for f in dataclasses.fields(BakeSpec) + dataclasses.fields(BakeConfig):
         if f.name == "config":

@@ -86,8 +86,13 @@ def test_values_are_the_names_users_write():
         "ao",
         "bent_normal_tangent",
         "bent_normal_object",
+        "position",
+        "curvature",
+        "thickness",
+        "id",
     )
     optional = {"horizon", "skew", "ao", "bent_normal_tangent", "bent_normal_object"}
+    optional |= {"position", "curvature", "thickness", "id"}
     assert set(types.DEFAULT_MAPS) == set(types.values(MapName)) - optional
     assert BakePolicy.NEAREST == "nearest"  # str enums compare equal to what a scene says
     assert kernel_id(BakePolicyId, BakePolicy("nearest")) == 0

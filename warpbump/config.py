@@ -283,6 +283,21 @@ class BakeConfig:
         lo_open=True,
         default_doc="10 % of the low mesh's bounding-box diagonal",
     )
+    thickness_rays: int = setting(32, "thickness rays per sample, into the surface", lo=1, hi=4096)
+    thickness_distance: float | None = setting(
+        None,
+        "how far a thickness ray looks, mesh units (the thickness map's 1)",
+        lo=0,
+        lo_open=True,
+        default_doc="10 % of the low mesh's bounding-box diagonal",
+    )
+    curvature_range: float | None = setting(
+        None,
+        "mean curvature (1/mesh units) the curvature PNG shows as white (its negative black, 0 grey)",
+        lo=0,
+        lo_open=True,
+        default_doc="10 / the low mesh's bounding-box diagonal",
+    )
     ao_spread: float = setting(
         90.0,
         "half-angle of the cone of ambient occlusion rays, degrees (90: the hemisphere)",

@@ -190,6 +190,10 @@ class MapName(str, enum.Enum):
     AO = "ao"
     BENT_NORMAL_TANGENT = "bent_normal_tangent"
     BENT_NORMAL_OBJECT = "bent_normal_object"
+    POSITION = "position"
+    CURVATURE = "curvature"
+    THICKNESS = "thickness"
+    ID = "id"
 
 
 DEFAULT_MAPS: tuple[str, ...] = ("normal_tangent", "normal_object", "height", "coverage", "miss")

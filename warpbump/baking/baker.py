@@ -86,6 +86,11 @@ class MapSet:
         ao: (H, W) ambient occlusion of the high surface, 1 = open (`kernels.bake`'s occlusion
             rays), or None; bent_normal_tangent / bent_normal_object: (H, W, 3) unit mean
             unoccluded directions in the low tangent frame / object space, or None.
+        position: (H, W, 3) object-space position of the hit on the high mesh; curvature:
+            (H, W) its signed mean curvature, 1/mesh units (`geometry.curvature`); thickness:
+            (H, W) mean distance through the surface over the thickness distance, 0 … 1;
+            id: (H, W) int32 part of the high mesh hit (`geometry.components.face_parts`),
+            −1 where nothing was; each None unless baked.
         info: settings, ranges, statistics and timings (the JSON sidecar).
         unwrapped_low: the low mesh with the UV atlas the maps were baked in, when the bake made
             that atlas (`auto_uv`); None when the low mesh brought its own UVs.
@@ -105,6 +110,10 @@ class MapSet:
     ao: np.ndarray | None = None
     bent_normal_tangent: np.ndarray | None = None
     bent_normal_object: np.ndarray | None = None
+    position: np.ndarray | None = None
+    curvature: np.ndarray | None = None
+    thickness: np.ndarray | None = None
+    id: np.ndarray | None = None
     info: dict = field(default_factory=dict)
     unwrapped_low: Mesh | None = None
     low_with_tangents: Mesh | None = None
@@ -169,6 +178,14 @@ def bake(
     low_arrays["texel_size"] = wp.array(_face_texel_size(low, width, height), dtype=float, device=dev)
     occlusion, occlusion_images = _occlusion(config, maps, low, width, height, dev)
     out.update(ao=occlusion_images.ao, bent_os=occlusion_images.bent_os, bent_ts=occlusion_images.bent_ts)
+    surface, surface_images, part_names = _surface(config, maps, low, high, width, height, dev)
+    if surface_images is not None:
+        out.update(
+            position=surface_images.position,
+            curvature=surface_images.curvature,
+            thickness=surface_images.thickness,
+            part=surface_images.part,
+        )
     uv_layout = UVRasterizer(low, width, height, config.samples, dev)
     cage_wp = low_arrays["cage"]
     use_cage = int(cage is not None)
@@ -218,6 +235,8 @@ def bake(
         stages=stages,
         occlusion=occlusion,
         occlusion_images=occlusion_images,
+        surface=surface,
+        surface_images=surface_images,
     )
     pooled = threads > 1 and len(chunks) > 1  # CPU worker threads allocate their own buffers
     if not pooled:
@@ -233,6 +252,8 @@ def bake(
     t_texels = t_trace - t_texels
 
     result, rays = _finish(out, low, config, maps, front, rear, width, height, dev)
+    if surface is not None:
+        _finish_surface(result, out, low, config, maps, part_names, dev)
     if "skew" in maps:
         directions = low_arrays["ray_normals"]
         if cage is not None:  # rays from the cage point to the low point: outwards, cage − low
@@ -306,6 +327,90 @@ def _occlusion(config: BakeConfig, maps, low: Mesh, width: int, height: int, dev
     images.bent_os = wp.zeros(shape, dtype=wp.vec3, device=dev)
     images.bent_ts = wp.zeros(shape, dtype=wp.vec3, device=dev)
     return settings, images
+
+
+SURFACE_MAPS = ("position", "curvature", "thickness", "id")
+
+
+def _surface(config: BakeConfig, maps, low: Mesh, high: Mesh, width: int, height: int, dev):
+    """The settings and images of `kernels.bake.surface_texels_kernel` and the high mesh's part
+    names, or (None, None, None) when no position, curvature, thickness or ID map is asked for."""
+    if not any(m in maps for m in SURFACE_MAPS):
+        return None, None, None
+    from ..geometry.components import face_parts
+    from ..geometry.curvature import mean_curvature
+
+    settings = bake_kernels.SurfaceSettings()
+    settings.thickness_rays = int(config.thickness_rays) if "thickness" in maps else 0
+    settings.thickness_distance = float(thickness_distance(low, config))
+    settings.offset = float(1e-5 * max(low.diagonal(), 1e-12))
+    curvature = mean_curvature(high)[high.faces] if "curvature" in maps else np.zeros((0, 3))
+    settings.high_curvature = upload(curvature.reshape(-1).astype(np.float32), wp.float32, dev)
+    names = None
+    face_id = np.zeros(0, dtype=np.int32)
+    if "id" in maps:
+        parts, names = face_parts(high)
+        face_id = parts.astype(np.int32)
+    settings.high_face_id = upload(face_id, wp.int32, dev)
+    images = bake_kernels.SurfaceImages()
+    images.position = wp.zeros((height, width), dtype=wp.vec3, device=dev)
+    images.curvature = wp.zeros((height, width), dtype=float, device=dev)
+    images.thickness = wp.zeros((height, width), dtype=float, device=dev)
+    images.part = wp.full((height, width), -1, dtype=wp.int32, device=dev)
+    return settings, images, names
+
+
+def _finish_surface(result: MapSet, out, low: Mesh, config: BakeConfig, maps, part_names, dev) -> None:
+    """The position, curvature, thickness and ID maps of `result`, padded like the others, and
+    what their files need in its info (ranges, the ID colours)."""
+    from ..geometry.components import name_colors
+    from .dilation import Dilation
+
+    dilation = Dilation(out["coverage"], config.padding, device=dev) if config.padding != 0 else None
+
+    def padded(name: str) -> np.ndarray:
+        image = out[name]
+        return download(dilation.apply_array(image) if dilation is not None else image)
+
+    info = result.info
+    if "position" in maps:
+        result.position = padded("position")
+        lo, hi = low.bounds()
+        info["position_range"] = {"min": lo.tolist(), "max": hi.tolist(), "of": "the low mesh's bounds"}
+    if "curvature" in maps:
+        result.curvature = padded("curvature")
+        info["curvature_range"] = curvature_range(low, config)
+    if "thickness" in maps:
+        result.thickness = padded("thickness")
+        info["thickness"] = {
+            "rays_per_sample": config.thickness_rays,
+            "distance": thickness_distance(low, config),
+        }
+    if "id" in maps:
+        part = download(out["part"]).astype(np.float32)  # padded as floats: ids < 2^24 are exact
+        if dilation is not None:
+            part = dilation.apply(part)
+        result.id = np.rint(part).astype(np.int32)
+        colors = name_colors(part_names)
+        info["ids"] = {
+            name: [round(float(c), 6) for c in rgb] for name, rgb in zip(part_names, colors, strict=True)
+        }
+
+
+def thickness_distance(low: Mesh, config: BakeConfig) -> float:
+    """How far a thickness ray looks: `BakeConfig.thickness_distance`, or 10 % of the low
+    mesh's bounding-box diagonal."""
+    if config.thickness_distance is not None:
+        return float(config.thickness_distance)
+    return DEFAULT_AO_DISTANCE_FRACTION * low.diagonal()
+
+
+def curvature_range(low: Mesh, config: BakeConfig) -> float:
+    """The mean curvature the curvature PNG shows as white: `BakeConfig.curvature_range`, or
+    10 / the low mesh's bounding-box diagonal."""
+    if config.curvature_range is not None:
+        return float(config.curvature_range)
+    return 10.0 / max(low.diagonal(), 1e-30)
 
 
 def ao_distance(low: Mesh, config: BakeConfig) -> float:

@@ -76,6 +76,8 @@ class ChunkLaunches:
     stages: StageTimer
     occlusion: Any = None  # kernels.bake.OcclusionSettings (rays 0: no occlusion maps)
     occlusion_images: Any = None  # kernels.bake.OcclusionImages
+    surface: Any = None  # kernels.bake.SurfaceSettings, or None: no position/curvature/… maps
+    surface_images: Any = None  # kernels.bake.SurfaceImages
     local: threading.local = field(default_factory=threading.local)
 
     def preallocate(self) -> None:
@@ -194,6 +196,16 @@ class ChunkLaunches:
                     dim=texels,
                     inputs=[*texel_in[:3], face, bary, rays, self.sources, self.occlusion],
                     outputs=[self.images, self.occlusion_images],
+                    device=self.dev,
+                    block_dim=TEXEL_BLOCK_DIM,
+                )
+        if self.surface is not None:
+            with self.stages.time("surface"):
+                wp.launch(
+                    bake_kernels.surface_texels_kernel,
+                    dim=texels,
+                    inputs=[*texel_in[:3], face, rays, self.sources, self.surface],
+                    outputs=[self.images, self.surface_images],
                     device=self.dev,
                     block_dim=TEXEL_BLOCK_DIM,
                 )

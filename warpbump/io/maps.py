@@ -31,6 +31,12 @@ class Encoding(str, enum.Enum):
     """Float EXR in radians, four directions per RGBA file (``horizon_<first>_<last>.exr``)."""
     UNIT = "unit"
     """Values in [0, 1] as a 16-bit grey linear PNG."""
+    POSITION = "position"
+    """Float EXR in object space, plus a 16-bit PNG normalised to the bounds bake.json records."""
+    CURVATURE = "curvature"
+    """Float EXR in 1/mesh units, plus a 16-bit grey PNG: ½ + ½·H/range, clipped (range recorded)."""
+    ID = "id"
+    """8-bit PNG, each part in its sRGB colour (bake.json's ``ids``), black where none."""
     DEGREES = "degrees"
     """Float EXR in degrees, plus an 8-bit grey PNG preview (255 = `DEGREES_PREVIEW_MAX`°)."""
 
@@ -73,6 +79,10 @@ MAP_FILES: tuple[MapFile, ...] = (
     MapFile(MapName.AO, "ao.png", Encoding.UNIT),
     MapFile(MapName.BENT_NORMAL_TANGENT, "bent_normal_tangent.png", Encoding.NORMALS, green=True),
     MapFile(MapName.BENT_NORMAL_OBJECT, "bent_normal_object.png", Encoding.NORMALS),
+    MapFile(MapName.POSITION, "position.exr", Encoding.POSITION),
+    MapFile(MapName.CURVATURE, "curvature.exr", Encoding.CURVATURE),
+    MapFile(MapName.THICKNESS, "thickness.png", Encoding.UNIT),
+    MapFile(MapName.ID, "id.png", Encoding.ID),
 )
 """Every file a bake writes, in the order it writes them; `save_maps` and `load_maps` follow it."""
 
@@ -195,6 +205,34 @@ def _write_unit(row, data, put, info, **_) -> None:
     put(row.file, np.clip(data, 0.0, 1.0), bit_depth=16)
 
 
+def _write_position(row, data, put, info, **_) -> None:
+    put(row.file, data.astype(np.float32))
+    bounds = info["position_range"]
+    lo, hi = np.asarray(bounds["min"]), np.asarray(bounds["max"])
+    span = np.where(hi > lo, hi - lo, 1.0)
+    preview = row.file.replace(".exr", "_normalized.png")
+    put(preview, np.clip((data - lo) / span, 0.0, 1.0), bit_depth=16)
+    bounds["file"] = preview
+    bounds["meaning"] = "position = min + (max - min) * rgb, per axis"
+
+
+def _write_curvature(row, data, put, info, **_) -> None:
+    put(row.file, data.astype(np.float32))
+    scale = info["curvature_range"]
+    preview = row.file.replace(".exr", ".png")
+    put(preview, np.clip(0.5 + 0.5 * data / scale, 0.0, 1.0), bit_depth=16)
+    info["curvature_png"] = {"file": preview, "range": scale, "meaning": "H = range * (2 * grey - 1)"}
+
+
+def _write_ids(row, data, put, info, **_) -> None:
+    table = np.array(list(info["ids"].values()), dtype=np.float64).reshape(-1, 3)
+    rgb = np.zeros((*data.shape, 3), dtype=np.float64)
+    known = (data >= 0) & (data < len(table))
+    rgb[known] = table[data[known]]
+    # PNG values are written as given (no transfer curve applied): these are the sRGB colours
+    put(row.file, rgb.astype(np.float32), bit_depth=8)
+
+
 def _write_degrees(row, data, put, info, **_) -> None:
     put(row.file, data.astype(np.float32))
     preview = row.file.rsplit(".", 1)[0] + ".png"
@@ -209,6 +247,9 @@ _WRITERS = {
     Encoding.ANGLES: _write_angles,
     Encoding.DEGREES: _write_degrees,
     Encoding.UNIT: _write_unit,
+    Encoding.POSITION: _write_position,
+    Encoding.CURVATURE: _write_curvature,
+    Encoding.ID: _write_ids,
 }
 
 

@@ -923,13 +923,15 @@ class OcclusionImages:
 @wp.func
 def radical_inverse_2(i: int) -> float:
     """Van der Corput's radical inverse of i in base 2 (the bits of i mirrored about the point)."""
-    bits = wp.uint32(i)
-    bits = (bits << wp.uint32(16)) | (bits >> wp.uint32(16))
-    bits = ((bits & wp.uint32(0x55555555)) << wp.uint32(1)) | ((bits & wp.uint32(0xAAAAAAAA)) >> wp.uint32(1))
-    bits = ((bits & wp.uint32(0x33333333)) << wp.uint32(2)) | ((bits & wp.uint32(0xCCCCCCCC)) >> wp.uint32(2))
-    bits = ((bits & wp.uint32(0x0F0F0F0F)) << wp.uint32(4)) | ((bits & wp.uint32(0xF0F0F0F0)) >> wp.uint32(4))
-    bits = ((bits & wp.uint32(0x00FF00FF)) << wp.uint32(8)) | ((bits & wp.uint32(0xFF00FF00)) >> wp.uint32(8))
-    return float(bits) * 2.3283064365386963e-10
+    result = float(0.0)
+    digit = float(0.5)
+    n = i
+    while n > 0:
+        if n % 2 == 1:
+            result += digit
+        n = n // 2
+        digit *= 0.5
+    return result
 
 
 @wp.func
@@ -1030,4 +1032,115 @@ def occlusion_texels_kernel(
     occlusion.ao[y, x] = ao
     occlusion.bent_os[y, x] = bent_os
     occlusion.bent_ts[y, x] = bent_ts
+    images.rays[y, x] = images.rays[y, x] + cast
+
+
+# ------------------------------------------------- position, curvature, thickness, part ids
+@wp.struct
+class SurfaceSettings:
+    """The per-texel maps read off the high surface at each sample's hit: `thickness_rays`
+    rays per sample into the surface (0: no thickness map), each looking `thickness_distance`
+    mesh units far from `offset` inside it; `high_curvature`, the high mesh's signed mean
+    curvature per corner (1/mesh units, empty: none); `high_face_id`, each high face's part."""
+
+    thickness_rays: int
+    thickness_distance: float
+    offset: float
+    high_curvature: wp.array(dtype=float)
+    high_face_id: wp.array(dtype=wp.int32)
+
+
+@wp.struct
+class SurfaceImages:
+    """(H, W) images of `surface_texels_kernel`: object-space position of the hit (mean over
+    the samples), signed mean curvature there, thickness (mean distance through the surface,
+    capped by the distance, over the distance: 0 thin … 1 thick) and the first sample's part
+    id (−1: no hit)."""
+
+    position: wp.array2d(dtype=wp.vec3)
+    curvature: wp.array2d(dtype=float)
+    thickness: wp.array2d(dtype=float)
+    part: wp.array2d(dtype=wp.int32)
+
+
+@wp.kernel
+def surface_texels_kernel(
+    n_samples: int,
+    tile_row0: int,
+    order: SampleOrder,
+    sample_face: wp.array(dtype=wp.int32),
+    rays: RaySlots,
+    src: NormalSources,
+    settings: SurfaceSettings,
+    images: TexelImages,
+    surface: SurfaceImages,
+):
+    """One thread per texel of the chunk: from each sample's hit on the high mesh (its main
+    search's), its position, its interpolated curvature and — with `thickness_rays` — the
+    cosine-weighted mean of min(distance to the surface's other side, the thickness distance)
+    along rays about the inward normal (a ray that meets nothing counts the whole distance;
+    one that would leave through the hit face itself is not cast);
+    the first hit sample's part id. Adds its rays to the texel's ray count."""
+    i = wp.tid()
+    img_h = surface.position.shape[0]
+    img_w = surface.position.shape[1]
+    xy = tile_texel(i, tile_row0, img_w, order.morton)
+    x = xy[0]
+    y = xy[1]
+    if x >= img_w or y >= img_h:
+        return
+    position = wp.vec3(0.0, 0.0, 0.0)
+    curvature = float(0.0)
+    depth = float(0.0)
+    part = int(-1)
+    count = int(0)
+    cast = int(0)
+    for s in range(n_samples):
+        k = sample_slot(i, s, n_samples, order.lanes)
+        if sample_face[k] < 0:
+            continue
+        hit = nearer_ray_hit(rays, k)
+        if hit.face < 0:
+            continue
+        p = wp.mesh_eval_position(src.high, hit.face, hit.u, hit.v)
+        position += p
+        if settings.high_curvature.shape[0] > 0:
+            hc = 3 * hit.face
+            curvature += (
+                settings.high_curvature[hc] * hit.u
+                + settings.high_curvature[hc + 1] * hit.v
+                + settings.high_curvature[hc + 2] * (1.0 - hit.u - hit.v)
+            )
+        if part < 0 and settings.high_face_id.shape[0] > 0:
+            part = settings.high_face_id[hit.face]
+        if settings.thickness_rays > 0:
+            n = high_normal(src.high, src.high_normals, src.face_normals, hit.face, hit.u, hit.v)
+            ng = high_face_normal(src.high, hit.face)
+            if wp.dot(ng, n) < 0.0:
+                ng = -ng
+            origin = p - ng * settings.offset
+            shift = sample_rotation(x, y, s)
+            total = float(0.0)
+            inward = int(0)
+            for r in range(settings.thickness_rays):
+                d = occlusion_direction(-n, r, settings.thickness_rays, shift, 1.0)
+                if wp.dot(d, ng) < 0.0:  # (a ray out through the hit face crosses nothing)
+                    inward += 1
+                    reach = settings.thickness_distance
+                    q = wp.mesh_query_ray(src.high, origin, d, settings.thickness_distance)
+                    if q.result:
+                        reach = q.t
+                    total += reach
+            cast += inward
+            if inward > 0:
+                depth += total / (float(inward) * settings.thickness_distance)
+        count += 1
+    if count > 0:
+        position = position / float(count)
+        curvature = curvature / float(count)
+        depth = depth / float(count)
+    surface.position[y, x] = position
+    surface.curvature[y, x] = curvature
+    surface.thickness[y, x] = depth
+    surface.part[y, x] = part
     images.rays[y, x] = images.rays[y, x] + cast
