@@ -85,21 +85,25 @@ def main() -> None:
     normals = wp.array(plain.normal_object[covered].astype(np.float32), dtype=wp.vec3, device=dev)
     per_point = args.rays * args.samples**2  # each texel's samples' rays, from its mean hit
     n_rays = len(points) * per_point
-    out = wp.empty(n_rays, dtype=wp.int32, device=dev)
+    # each worker's launches reuse one output buffer
+    outs = [wp.empty(min(n_rays, 1 << 30), dtype=wp.int32, device=dev) for _ in range(workers_of(dev))]
     bvh = high_bvh(high, dev)
-    # on a CPU, one launch per core (Warp runs a CPU launch on one thread), as the bake does
-    workers = 1 if dev.is_cuda else (os.cpu_count() or 1)
+    # on a CPU, one launch per core (Warp runs a CPU launch on one thread), as the bake does;
+    # on CUDA launches of at most 2^30 rays (a launch's size is a 32-bit integer)
+    workers = workers_of(dev)
     bounds = np.linspace(0, len(points), workers + 1).astype(int)
+    step = max(1, (1 << 30) // per_point)
 
     def cast(k: int) -> None:
-        lo, hi = int(bounds[k]), int(bounds[k + 1])
-        wp.launch(
-            bare_occlusion_rays_kernel,
-            dim=(hi - lo) * per_point,
-            inputs=[bvh.id, points[lo:hi], normals[lo:hi], per_point, 0.5],
-            outputs=[out[lo * per_point : hi * per_point]],
-            device=dev,
-        )
+        for lo in range(int(bounds[k]), int(bounds[k + 1]), step):
+            hi = min(lo + step, int(bounds[k + 1]))
+            wp.launch(
+                bare_occlusion_rays_kernel,
+                dim=(hi - lo) * per_point,
+                inputs=[bvh.id, points[lo:hi], normals[lo:hi], per_point, 0.5],
+                outputs=[outs[k][: (hi - lo) * per_point]],
+                device=dev,
+            )
 
     bare = float("inf")
     for _ in range(args.repeat + 1):
@@ -134,6 +138,10 @@ def main() -> None:
             }
         )
     )
+
+
+def workers_of(dev) -> int:
+    return 1 if dev.is_cuda else (os.cpu_count() or 1)
 
 
 _BVH = {}
