@@ -190,3 +190,36 @@ def test_a_narrow_cone_sees_only_the_slot(device):
         sel = middle & (maps.coverage == 1)
         assert sel.sum() > 100
         assert (maps.ao[sel] == 1.0).all() == open_, spread
+
+
+@pytest.mark.parametrize("mode", ["normal", "pom", "ground_truth"])
+def test_shading_with_ao_darkens_the_ambient_term_only(mode, tmp_path, capsys):
+    """`ShadeConfig.ao`: every mode's ambient term (the ground truth's too) is multiplied by the
+    AO map at the shaded uv, the lights' terms are not: with an AO of 0.25 everywhere the
+    picture darkens by exactly ¾ of albedo × ambient; without an AO map it is refused."""
+    from warpbump.cli.main import main
+    from warpbump.config import Camera, Light, ShadeConfig
+    from warpbump.io.maps import save_maps
+    from warpbump.io.meshes import save_mesh
+    from warpbump.shading.renderer import Renderer, SurfaceMaps
+
+    low = procedural.plane(1.0, 1)
+    baked = bake(rect((-2, -2, 0.01), (4, 0, 0), (0, 4, 0)), low, config(size=16, ao_rays=4))
+    baked.ao[:] = 0.25
+    maps = SurfaceMaps.from_mapset(baked)
+    renderer = Renderer(low, maps, device="cpu")
+    cam = Camera(position=(0.3, -1.5, 1.2), target=(0, 0, 0), width=24, height=18)
+    lights = [Light(direction=(0.3, -0.2, 1.0))]
+    plain = ShadeConfig(mode=mode, device="cpu", ambient=(0.2, 0.1, 0.05))
+    a = renderer.render(cam, lights, plain)
+    b = renderer.render(cam, lights, dataclasses.replace(plain, ao=True))
+    hit = np.isfinite(a.depth)
+    assert hit.mean() > 0.2
+    drop = np.array(plain.albedo) * np.array(plain.ambient) * 0.75
+    np.testing.assert_allclose((a.color - b.color)[hit], np.broadcast_to(drop, (hit.sum(), 3)), atol=2e-6)
+    baked.ao = None
+    save_maps(baked, tmp_path / "m")
+    argv = ["shade", save_mesh(low, tmp_path / "low.obj"), "--maps", tmp_path / "m", "--ao", "--size", "8x6"]
+    assert main([str(v) for v in [*argv, "--out", tmp_path / "x.png"]]) == 2
+    assert "--ao needs an ambient occlusion map" in capsys.readouterr().err
+    assert not (tmp_path / "x.png").exists()

@@ -394,6 +394,7 @@ class ShadeConfig:
     ambient: tuple[float, float, float] = setting(
         (0.08, 0.08, 0.08), "ambient light, linear RGB", kind=Kind.COLOR, flag=None
     )
+    ao: bool = setting(False, "multiply every mode's ambient term by the baked ambient occlusion map")
     albedo: tuple[float, float, float] = setting(
         (0.8, 0.8, 0.8), "constant albedo, linear RGB", kind=Kind.COLOR, scene=False, flag=None
     )

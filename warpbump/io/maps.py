@@ -396,4 +396,10 @@ def _load_maps(maps_dir: str | os.PathLike, *, albedo: str | os.PathLike | None 
         albedo=None if color is None else color.astype(np.float32),
         height_range=height_range,
         tangent_basis=info.get("settings", {}).get("tangent_basis"),
+        ao=same_size("ao.png", _grey(read_image(d / "ao.png"))) if ours("ao.png") else None,
     )
+
+
+def _grey(image: np.ndarray) -> np.ndarray:
+    """The first channel of an image (a grey PNG reads (H, W) already)."""
+    return image[..., 0] if image.ndim == 3 else image

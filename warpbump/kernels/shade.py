@@ -76,6 +76,7 @@ class ShadeParams:
     shininess: float
     background: wp.vec3
     use_albedo_map: int
+    use_ao_map: int  # multiply the ambient term by the ambient occlusion map
     albedo: wp.vec3
 
 
@@ -208,6 +209,7 @@ def shade_kernel(
     normal_map: MipTexture,
     object_normal_map: MipTexture,
     albedo_map: MipTexture,
+    ao_map: MipTexture,
     horizon: wp.array3d(dtype=float),
     lights: wp.array(dtype=Light),
     row0: int,
@@ -411,6 +413,8 @@ def shade_kernel(
             a4 = sample_trilinear(albedo_map, uv, albedo_lod)
             albedo = wp.vec3(a4[0], a4[1], a4[2])
         color = wp.cw_mul(albedo, params.ambient)
+        if params.use_ao_map != 0:  # the baked ambient occlusion darkens the ambient term only
+            color = color * sample_trilinear(ao_map, uv, 0.0)[0]
         first_vis = float(1.0)
         for k in range(lights.shape[0]):
             light = lights[k]
@@ -479,6 +483,7 @@ def ground_truth_kernel(
     frames: MicroFrames,
     params: ShadeParams,
     albedo_map: MipTexture,
+    ao_map: MipTexture,
     lights: wp.array(dtype=Light),
     shadow_offset: float,
     row0: int,
@@ -538,6 +543,8 @@ def ground_truth_kernel(
             a4 = sample_trilinear(albedo_map, uv, 0.0)
             albedo = wp.vec3(a4[0], a4[1], a4[2])
         color = wp.cw_mul(albedo, params.ambient)
+        if params.use_ao_map != 0:  # the baked ambient occlusion darkens the ambient term only
+            color = color * sample_trilinear(ao_map, uv, 0.0)[0]
         first_vis = float(1.0)
         for k in range(lights.shape[0]):
             light = lights[k]

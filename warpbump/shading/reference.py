@@ -60,6 +60,7 @@ class MeshRender:
             shade_kernels.MicroFrames(),  # use_normal_map 0: the mesh's own normals
             params,
             self._albedo.struct,
+            self._albedo.struct,  # the AO map's place: white, an AO of 1 (the mesh is the truth)
             light_arr,
             self._offset,
         ]

@@ -90,6 +90,7 @@ class SurfaceMaps:
         normal_object: unit object-space normals, or None.
         horizon: (H, W, K) horizon angles in radians of the displaced surface, or None.
         albedo: (H, W, 3) linear colours, or None for the material's constant albedo.
+        ao: (H, W) ambient occlusion in [0, 1] (a bake's ``ao`` map), or None.
         tangent_basis: the frame the tangent-space map was baked in (a bake's resolved
             ``tangent_basis``: "file", "mikktspace" or "averaged_tbn"), or None for the mesh's
             own (`TangentBasis.AUTO`: its file tangents, else MikkTSpace).
@@ -104,6 +105,7 @@ class SurfaceMaps:
     albedo: np.ndarray | None = None
     wrap: bool = True
     tangent_basis: str | None = None
+    ao: np.ndarray | None = None
 
     @staticmethod
     def from_height(
@@ -150,6 +152,7 @@ class SurfaceMaps:
         albedo: np.ndarray | None = None,
         height_range: tuple[float, float] | None = None,
         tangent_basis: str | None = None,
+        ao: np.ndarray | None = None,
     ) -> SurfaceMaps:
         """Maps of a bake: `height` (H, W) signed distances in mesh units (the bake's height map)
         becomes h ∈ [0, 1] over `height_range` (default: its own min and max), with `scale` =
@@ -170,6 +173,7 @@ class SurfaceMaps:
             albedo=albedo,
             wrap=False,
             tangent_basis=tangent_basis,
+            ao=None if ao is None else np.asarray(ao, dtype=np.float32),
         )
 
     @staticmethod
@@ -192,6 +196,7 @@ class SurfaceMaps:
             horizon=maps.horizon,
             albedo=albedo,
             tangent_basis=maps.info.get("settings", {}).get("tangent_basis"),
+            ao=maps.ao,
         )
 
 
@@ -264,6 +269,10 @@ class Renderer:
         )
         albedo = self.maps.albedo if self.maps.albedo is not None else np.ones((1, 1, 3), np.float32)
         self._albedo_tex = build_mip_texture(albedo, wrap=self.maps.wrap, device=dev)
+        ao = self.maps.ao if self.maps.ao is not None else np.ones((1, 1), np.float32)
+        self._ao_tex = build_mip_texture(
+            np.repeat(ao[..., None], 3, axis=-1), wrap=self.maps.wrap, device=dev
+        )
         self._hf, self._hf_arrays = _height_field(
             h, self.maps.scale, self.maps.mid_level, self.maps.wrap, dev
         )
@@ -292,6 +301,8 @@ class Renderer:
             raise InputError(f"horizon shadows need {_MAP_SOURCES[MapName.HORIZON]}")
         if not lights:
             raise InputError("at least one light is needed")
+        if config.ao and self.maps.ao is None:
+            raise InputError("--ao needs an ambient occlusion map: bake with --maps ... ao")
         dev = self.device
         cam = camera_params(camera)
         params = shade_params(config, camera.samples, mode, self.maps.albedo is not None)
@@ -312,6 +323,7 @@ class Renderer:
                     micro["frames"],
                     params,
                     self._albedo_tex.struct,
+                    self._ao_tex.struct,
                     light_arr,
                     micro["offset"],
                 ],
@@ -328,6 +340,7 @@ class Renderer:
                     self._normal_tex.struct,
                     self._object_tex.struct,
                     self._albedo_tex.struct,
+                    self._ao_tex.struct,
                     self._horizon,
                     light_arr,
                 ],
@@ -575,5 +588,6 @@ def shade_params(
     p.shininess = float(config.shininess)
     p.background = wp.vec3(*map(float, config.background))
     p.use_albedo_map = int(has_albedo)
+    p.use_ao_map = int(config.ao)
     p.albedo = wp.vec3(*map(float, config.albedo))
     return p
