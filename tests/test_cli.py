@@ -738,3 +738,23 @@ def test_write_cage_refusals_leave_nothing_behind(capsys, tmp_path, meshes):
     code, _, err = run(capsys, *argv, "--write-cage", tmp_path / "nope" / "c.obj")
     assert_one_line_error(code, err, "does not exist")
     assert not (tmp_path / "m").exists() and not list(tmp_path.glob("c*"))
+
+
+@pytest.mark.parametrize("green", ["gl", "dx"])
+def test_bake_exr_writes_every_normal_and_unit_map_as_float_too(capsys, tmp_path, mirrored_pair, green):
+    """--exr: beside each normal-map and [0, 1] PNG a float EXR of the same name, the unit
+    normals themselves in the PNG's green convention (DX: y negated, the tangent map only)."""
+    mem = mirrored_pair["maps"]
+    out = tmp_path / "maps"
+    argv = ["bake", "--high", mirrored_pair["high"], "--low", mirrored_pair["low"], "--out", out]
+    code, _, err = run(capsys, *argv, *ROUND_TRIP_ARGS, "--padding", 3, "--green", green, "--exr", "--quiet")
+    assert code == 0, err
+    tangent = read_image(out / "normal_tangent.exr")
+    expected = mem.normal_tangent.copy()
+    if green == "dx":
+        expected[..., 1] *= -1
+    np.testing.assert_array_equal(tangent, expected)
+    np.testing.assert_array_equal(read_image(out / "normal_object.exr"), mem.normal_object)
+    info = json.loads((out / "bake.json").read_text())
+    assert {"normal_tangent.exr", "normal_object.exr"} <= set(info["files"])
+    assert sorted(info["files"]) == sorted(p.name for p in out.iterdir())

@@ -62,6 +62,11 @@ def add_parser(sub) -> None:
         help="the low mesh's UVs spread over UDIM tiles: bake one map set per tile, into "
         "OUT/1001, OUT/1002, … (tile 1001 + i + 10·j holds UVs [i, i+1) × [j, j+1))",
     )
+    bk.add_argument(
+        "--exr",
+        action="store_true",
+        help="also write every normal map and [0, 1] map as a float EXR beside its PNG",
+    )
     add_up_flag(bk, "--high-up", "high")
     add_up_flag(bk, "--low-up", "low (and cage)")
     add_setting_flags(bk, BakeConfig)
@@ -113,7 +118,7 @@ def cmd_bake(args: argparse.Namespace) -> int:
     else:
         maps = bake(high, low, config, cage=cage, progress=meter.update)
     meter.close()
-    save_maps(maps, out, green=args.green, bit_depth=args.bit_depth, dither=args.dither)
+    save_maps(maps, out, green=args.green, bit_depth=args.bit_depth, dither=args.dither, exr=args.exr)
     i = maps.info
     print(
         f"{out}: {i['width']}×{i['height']} × {i['samples_per_texel']} spp, "
@@ -161,7 +166,14 @@ def _bake_udim(high, low, config, cage, out, args, meter) -> int:
     tiles = bake_udim(high, low, config, cage=cage, progress=meter.update)
     meter.close()
     for number, maps in tiles.items():
-        save_maps(maps, out / str(number), green=args.green, bit_depth=args.bit_depth, dither=args.dither)
+        save_maps(
+            maps,
+            out / str(number),
+            green=args.green,
+            bit_depth=args.bit_depth,
+            dither=args.dither,
+            exr=args.exr,
+        )
         i, u = maps.info, maps.info["udim"]
         print(
             f"{out / str(number)}: tile {number}, {u['faces']} faces, {i['width']}×{i['height']} × "

@@ -97,6 +97,7 @@ def save_maps(
     green: GreenConvention | str = GreenConvention.GL,
     bit_depth: int = 16,
     dither: bool = False,
+    exr: bool = False,
 ) -> list[Path]:
     """Write the maps of `maps` (a `warpbump.baking.baker.MapSet`) into `out_dir`, one
     `MAP_FILES` row after the other.
@@ -111,7 +112,9 @@ def save_maps(
     preview), ``low_unwrapped.obj`` (the low mesh with the atlas the bake made, when it made one:
     shade that mesh with these maps), ``low_with_tangents.glb`` (with a tangent-space map: the
     low mesh with its UVs, normals and the tangents the map was baked in, as glTF ``TANGENT``,
-    in the low file's up axis) and ``bake.json``.
+    in the low file's up axis) and ``bake.json``. With `exr`, every normal map and every [0, 1]
+    map written as PNG is also written as a float EXR of the same name (normals as the unit
+    vectors in the PNG's green convention).
 
     Returns:
         The paths written, in `out_dir`.
@@ -130,7 +133,9 @@ def save_maps(
             data = getattr(maps, row.field)
             if data is None or (row.setting and not info.get("settings", {}).get(row.setting)):
                 continue
-            _WRITERS[row.encoding](row, data, put, info, green=green, bit_depth=bit_depth, dither=dither)
+            _WRITERS[row.encoding](
+                row, data, put, info, green=green, bit_depth=bit_depth, dither=dither, exr=exr
+            )
         from .meshes import save_mesh
 
         if getattr(maps, "unwrapped_low", None) is not None:
@@ -148,13 +153,14 @@ def save_maps(
     return [out_dir / n for n in names]
 
 
-def _write_normals(row, data, put, info, *, green, bit_depth, dither) -> None:
-    put(
-        row.file,
-        encode_normals(data, green=green if row.green else GreenConvention.GL),
-        bit_depth=bit_depth,
-        dither=dither,
-    )
+def _write_normals(row, data, put, info, *, green, bit_depth, dither, exr=False, **_) -> None:
+    convention = green if row.green else GreenConvention.GL
+    put(row.file, encode_normals(data, green=convention), bit_depth=bit_depth, dither=dither)
+    if exr:  # the unit vectors themselves, float, in the same green convention
+        vectors = np.array(data, dtype=np.float32)
+        if convention == GreenConvention.DX:
+            vectors[..., 1] *= -1.0
+        put(row.file.replace(".png", ".exr"), vectors)
 
 
 def _write_mask(row, data, put, info, **_) -> None:
@@ -201,8 +207,10 @@ projects detail at twice its size or more."""
 _SHADED_NORMAL_MAPS = ("normal_tangent", "normal_object")  # the normal maps SurfaceMaps reads
 
 
-def _write_unit(row, data, put, info, **_) -> None:
+def _write_unit(row, data, put, info, *, exr=False, **_) -> None:
     put(row.file, np.clip(data, 0.0, 1.0), bit_depth=16)
+    if exr:
+        put(row.file.replace(".png", ".exr"), data.astype(np.float32))
 
 
 def _write_position(row, data, put, info, **_) -> None:
