@@ -223,3 +223,44 @@ def test_shading_with_ao_darkens_the_ambient_term_only(mode, tmp_path, capsys):
     assert main([str(v) for v in [*argv, "--out", tmp_path / "x.png"]]) == 2
     assert "--ao needs an ambient occlusion map" in capsys.readouterr().err
     assert not (tmp_path / "x.png").exists()
+
+
+def test_a_scene_bakes_ao_and_writes_exr(tmp_path):
+    """The scene format reaches every occlusion setting: `[bake] maps = [..., "ao"]`, `ao_rays`,
+    `ao_distance`, `exr = true`; the maps directory it writes has the AO map and the EXRs."""
+    import json
+    import textwrap
+
+    from warpbump.io.images import read_image
+    from warpbump.io.meshes import save_mesh
+    from warpbump.jobs import bake_to
+    from warpbump.scene.load import load_scene
+    from warpbump.scene.run import build_mesh
+
+    save_mesh(_trench(0.5, 0.25), tmp_path / "high.ply")
+    save_mesh(procedural.plane(1.0, 1), tmp_path / "low.obj")
+    (tmp_path / "s.toml").write_text(
+        textwrap.dedent("""\
+        [meshes.high]
+        file = "high.ply"
+        [meshes.low]
+        file = "low.obj"
+        [bake]
+        high = "high"
+        low = "low"
+        size = 16
+        rear = 0.4
+        maps = ["normal_tangent", "height", "ao"]
+        ao_rays = 8
+        ao_distance = 3.0
+        exr = true
+        """)
+    )
+    scene = load_scene(tmp_path / "s.toml")
+    meshes = {name: build_mesh(m) for name, m in scene.meshes.items()}
+    spec = scene.bake
+    result = bake_to(tmp_path / "m", meshes["high"], meshes["low"], spec.config, key="k", exr=spec.exr)
+    info = json.loads((tmp_path / "m" / "bake.json").read_text())
+    assert info["ao"] == {"rays_per_sample": 8, "distance": 3.0, "spread_degrees": 90.0}
+    np.testing.assert_array_equal(read_image(tmp_path / "m" / "ao.exr"), result.ao)
+    assert "normal_tangent.exr" in info["files"] and result.ao.min() < 1.0

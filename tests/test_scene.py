@@ -923,7 +923,7 @@ def test_tables_are_built_from_the_configs():
     from warpbump.config import BakeConfig, ShadeConfig, settings_of
 
     for table, config, own in (
-        (sc.BAKE, BakeConfig, {"high", "low", "cage", "bit_depth", "dither", "groups"}),
+        (sc.BAKE, BakeConfig, {"high", "low", "cage", "bit_depth", "dither", "groups", "exr"}),
         (sc.RENDER, ShadeConfig, {"mesh", "material", "modes"}),
     ):
         keys = [f for f in table.fields if f.name not in own]
@@ -981,10 +981,11 @@ def test_the_scene_as_data_has_the_configs_settings_as_keys_of_their_tables():
     d = load_scene(SCENES / "showcase.toml").as_dict()
     assert "config" not in d["bake"] and "config" not in d["render"]
     assert d["bake"]["size"] == 1024 and d["bake"]["green"] == "gl" and d["render"]["relief_linear"] == 32
-    assert list(d["bake"])[:4] == ["high", "low", "cage", "size"] and list(d["bake"])[-3:] == [
+    assert list(d["bake"])[:4] == ["high", "low", "cage", "size"] and list(d["bake"])[-4:] == [
         "bit_depth",
         "dither",
         "groups",
+        "exr",
     ]
     assert "mode" not in d["render"] and "albedo" not in d["render"]  # per mode / the material's
 

@@ -35,6 +35,7 @@ def bake_to(
     cage: Mesh | None = None,
     bit_depth: int = 16,
     dither: bool = False,
+    exr: bool = False,
     groups: str | Mapping = "none",
     say: Callable[[str], None] | None = None,
 ) -> MapSet:
@@ -56,5 +57,5 @@ def bake_to(
     for warning in result.info["warnings"]:
         if say is not None:
             say(f"warning: {warning}")
-    save_maps(result, maps_dir, green=config.green, bit_depth=bit_depth, dither=dither)
+    save_maps(result, maps_dir, green=config.green, bit_depth=bit_depth, dither=dither, exr=exr)
     return result

@@ -308,6 +308,7 @@ def _build_bake(values, variant, at):
         values["bit_depth"],
         values["dither"],
         values["groups"],
+        values["exr"],
     )
 
 
@@ -329,6 +330,7 @@ BAKE = Table(
         *config_fields(BakeConfig),
         Field("bit_depth", integer(choices=(8, 16)), 16, "PNG bit depth of the written normal maps"),
         Field("dither", Bool(), False, "dither the written 8-bit maps"),
+        Field("exr", Bool(), False, "also write every normal and [0, 1] map as a float EXR"),
         Field(
             "groups",
             Either(String(("none", "name")), TableMap(BAKE_GROUP, "bake groups", min_items=1)),

@@ -184,6 +184,7 @@ def _scene_maps(scene, meshes, out, options, device, say, ground_truth: bool):
             cage=cage,
             bit_depth=spec.bit_depth,
             dither=spec.dither,
+            exr=spec.exr,
             groups=spec.groups,
             say=say,
         )
@@ -236,7 +237,7 @@ def _bake_key(scene: Scene, options: RunOptions) -> str:
     spec = scene.bake  # the table's keys as a scene file has them (BakeSpec.config flattened)
     table = {"high": spec.high, "low": spec.low, "cage": spec.cage, **dataclasses.asdict(spec.config)}
     groups = spec.groups if isinstance(spec.groups, str) else {k: dict(v) for k, v in spec.groups.items()}
-    table.update(bit_depth=spec.bit_depth, dither=spec.dither, groups=groups)
+    table.update(bit_depth=spec.bit_depth, dither=spec.dither, groups=groups, exr=spec.exr)
     parts = {"bake": table, "bake_size": options.bake_size}
     for name in (scene.bake.high, scene.bake.low, scene.bake.cage):
         if name:

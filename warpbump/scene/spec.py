@@ -111,6 +111,7 @@ class BakeSpec:
     bit_depth: int = 16
     dither: bool = False
     groups: str | Mapping = "none"  # "none", "name" or {group: {"high": [...], "low": [...]}}
+    exr: bool = False  # every normal and [0, 1] map also as float EXR
 
 
 @dataclass(frozen=True)
