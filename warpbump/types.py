@@ -22,6 +22,11 @@ class WarpbumpError(Exception):
     """Base class of every error warpbump raises on purpose."""
 
 
+class InputWarning(UserWarning):
+    """Something in an input that warpbump repaired or ignored (a mesh's zero normals, say): the
+    CLI prints each as one ``warning:`` line."""
+
+
 class InputError(WarpbumpError, ValueError):
     """The user gave something warpbump cannot use: a missing or corrupt file, a bad mesh, an
     impossible setting. The CLI prints the message on one line and exits with code 2."""

@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import signal
 import sys
 import threading
+import warnings
 
-from ..types import WarpbumpError
+from ..types import InputWarning, WarpbumpError
 from . import bake, check, info, normals, render, shade
 from .common import HelpFormatter, OneLineErrorParser
 
@@ -64,8 +66,12 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        with _terminate_as_exit(args.command):
+        with _terminate_as_exit(args.command), _warnings_as_lines(args.command):
             return COMMANDS[args.command](args)
+    except BrokenPipeError:  # `warpbump info --json … | head`: the reader left, as intended
+        with contextlib.suppress(OSError):
+            sys.stdout = open(os.devnull, "w")  # nothing more to flush into the closed pipe
+        return 0
     except WarpbumpError as exc:
         print(f"warpbump {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
@@ -78,6 +84,26 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+
+
+@contextlib.contextmanager
+def _warnings_as_lines(command: str):
+    """Each `InputWarning` (a repaired input) as one ``warpbump CMD: warning:`` line on stderr."""
+
+    previous = warnings.showwarning
+
+    def show(message, category, *args, **kwargs):
+        if not issubclass(category, InputWarning):
+            return previous(message, category, *args, **kwargs)
+        print(f"warpbump {command}: warning: {message}", file=sys.stderr)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", InputWarning)
+        warnings.showwarning = show
+        try:
+            yield
+        finally:
+            warnings.showwarning = previous
 
 
 @contextlib.contextmanager

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -15,13 +16,17 @@ def check_input_file(path: str | os.PathLike, extensions: tuple[str, ...], *, wh
     """Return `path` as a Path after checking it names a readable file with a known extension.
 
     Raises:
-        InputError: missing file, a directory, or an extension not in `extensions`.
+        InputError: missing file, a directory, something that is not a regular file (a FIFO, a
+            device such as /dev/zero, a socket: reading one could block or never end, so it is
+            refused before it is opened), or an extension not in `extensions`.
     """
     path = Path(path)
     if not path.exists():
         raise InputError(f"{what} file not found: {path}")
     if path.is_dir():
         raise InputError(f"{what} path is a directory, not a file: {path}")
+    if not stat.S_ISREG(path.stat().st_mode):  # symlinks followed: what they name counts
+        raise InputError(f"{what} path is not a regular file (a pipe, device or socket): {path}")
     if path.suffix.lower() not in extensions:
         raise InputError(
             f"unsupported {what} format {path.suffix or '(no extension)'} for {path}; "

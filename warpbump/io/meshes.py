@@ -12,12 +12,13 @@ mesh has explicit topology; UVs and normals stay per corner, so seams and hard e
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from ..geometry.mesh import Mesh, weld_positions
-from ..types import InputError
+from ..types import InputError, InputWarning
 from .files import atomic_outputs, check_input_file
 
 TRIANGULATIONS = ("mikktspace", "fan")
@@ -60,9 +61,28 @@ def load_mesh(path: str | os.PathLike, *, triangulation: str = "mikktspace", up:
         raise InputError(f"cannot read mesh {path}: {_one_line(exc)}") from exc
     if up == "y":
         mesh = _y_up_to_z_up(mesh)
+    mesh = _repair_zero_normals(mesh)
     mesh.metadata["source"] = str(path)
     mesh.metadata["up"] = up
+    for message in mesh.metadata.get("warnings", []):
+        warnings.warn(f"{path.name}: {message}", InputWarning, stacklevel=2)
     return mesh
+
+
+def _repair_zero_normals(mesh: Mesh) -> Mesh:
+    """The file's normals with every zero one (``vn 0 0 0``: no direction to normalise) replaced
+    by the smooth vertex normal there, and a warning saying how many; unchanged without any."""
+    normals = mesh.corner_normals
+    if normals is None:
+        return mesh
+    zero = ~np.any(normals != 0.0, axis=-1)
+    if not zero.any():
+        return mesh
+    fixed = np.where(zero[..., None], mesh.smooth_corner_normals(), normals)
+    repaired = mesh.replace(corner_normals=fixed, corner_tangents=mesh.corner_tangents)
+    note = f"{int(zero.sum())} face corner(s) have a zero normal: replaced by the smooth vertex normal"
+    repaired.metadata["warnings"] = [*mesh.metadata.get("warnings", []), note]
+    return repaired
 
 
 def save_mesh(mesh: Mesh, path: str | os.PathLike, *, up: str = "z") -> Path:
@@ -111,7 +131,7 @@ def _load_obj(path: Path, name: str, triangulation: str) -> Mesh:
     part_names: list[str] = []  # `o` (else `g`) names, in order of first appearance
     polygon_part: list[int] = []
     current = -1  # faces before any `o`/`g` line belong to an unnamed part
-    with open(path, encoding="utf-8", errors="strict") as fh:
+    with open(path, encoding="utf-8-sig", errors="strict") as fh:  # -sig: a byte-order mark is text
         for lineno, line in enumerate(fh, start=1):
             parts = line.split()
             if not parts:
@@ -283,6 +303,10 @@ def _load_with_trimesh(path: Path, name: str) -> Mesh:
     for p in parts:
         v = np.asarray(p.vertices, dtype=np.float64)
         f = np.asarray(p.faces, dtype=np.int64)
+        if f.size and (f.min() < 0 or f.max() >= len(v)):  # before any indexing wraps a −1 around
+            raise InputError(
+                f"mesh {path}: face indices must lie in [0, {len(v) - 1}], found [{f.min()}, {f.max()}]"
+            )
         positions.append(v)
         faces.append(f + offset)
         if all_uv:
