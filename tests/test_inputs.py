@@ -83,3 +83,53 @@ def test_a_closed_output_pipe_is_not_an_error(tmp_path):
     done = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, timeout=120)
     assert "Traceback" not in done.stderr and "BrokenPipe" not in done.stderr, done.stderr
     assert done.stdout.strip() == "0"
+
+
+def test_a_killed_runs_staging_is_removed_by_the_next(tmp_path):
+    """A `.staging.<pid>.*` folder whose process is gone (SIGKILL mid-save) is cleaned by the
+    next save into that directory; one of a process that runs is left alone."""
+    from warpbump.baking.baker import bake
+    from warpbump.config import BakeConfig
+    from warpbump.io.maps import save_maps
+
+    out = tmp_path / "m"
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    )
+    stale = out / f".staging.{int(dead.stdout)}.x1"
+    stale.mkdir(parents=True)
+    (stale / "normal_tangent.png").write_bytes(b"partial")
+    live = out / f".staging.{os.getpid()}.x2"
+    live.mkdir()
+    high = procedural.plane(1.0, 4)
+    high = high.replace(positions=high.positions + [0, 0, 0.01])
+    save_maps(bake(high, procedural.plane(1.0, 1), BakeConfig(size=8, device="cpu")), out)
+    assert not stale.exists() and live.exists()
+    assert sorted(p.name for p in out.iterdir() if p.name.startswith(".staging.")) == [live.name]
+
+
+def test_a_full_disk_while_writing_bake_json_is_one_error_and_leaves_nothing(tmp_path, monkeypatch):
+    import errno
+    from pathlib import Path
+
+    from warpbump.baking.baker import bake
+    from warpbump.config import BakeConfig
+    from warpbump.io.maps import save_maps
+
+    high = procedural.plane(1.0, 4)
+    maps = bake(
+        high.replace(positions=high.positions + [0, 0, 0.01]),
+        procedural.plane(1.0, 1),
+        BakeConfig(size=8, device="cpu"),
+    )
+    write_text = Path.write_text
+
+    def full(self, *args, **kwargs):
+        if self.name == "bake.json":
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return write_text(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", full)
+    with pytest.raises(InputError, match=r"cannot write .*bake\.json: No space left on device"):
+        save_maps(maps, tmp_path / "m")
+    assert not (tmp_path / "m").exists()

@@ -152,12 +152,44 @@ def _replace_all(sources: list[Path], targets: list[Path]) -> None:
         os.replace(source, target)
 
 
+STAGING_PREFIX = ".staging."
+
+
+def remove_stale_staging(out_dir: Path) -> list[Path]:
+    """Remove the staging directories in `out_dir` whose writer process (the id in their name,
+    ``.staging.<pid>.<random>``) no longer runs; returns them. Another live run's are kept."""
+    import shutil
+
+    removed = []
+    for item in out_dir.glob(f"{STAGING_PREFIX}*.*"):
+        pid = item.name[len(STAGING_PREFIX) :].split(".", 1)[0]
+        if not item.is_dir() or not pid.isdigit() or _process_runs(int(pid)):
+            continue
+        shutil.rmtree(item, ignore_errors=True)
+        removed.append(item)
+    return removed
+
+
+def _process_runs(pid: int) -> bool:
+    """Whether a process with this id runs (signal 0 checks without sending anything)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # it runs, as another user
+        return True
+    except OverflowError:
+        return False
+    return True
+
+
 @contextlib.contextmanager
 def staged_directory(out_dir: str | os.PathLike) -> Iterator[Path]:
     """Yield a hidden staging directory inside `out_dir` for a set of output files. On success
     every file is moved into `out_dir` (one rename each); on failure the staging directory is
     removed, and so are `out_dir` and its parents where this call created them, so nothing
-    partial is left."""
+    partial is left. The staging directory's name carries this process's id: one left by a
+    process that no longer runs (killed with SIGKILL, or a power cut) is removed by the next."""
     import shutil
 
     out_dir = Path(out_dir)
@@ -166,7 +198,8 @@ def staged_directory(out_dir: str | os.PathLike) -> Iterator[Path]:
     with made_directory(out_dir):
         if not os.access(out_dir, os.W_OK | os.X_OK):
             raise InputError(f"output directory {out_dir} is not writable")
-        staging = Path(tempfile.mkdtemp(prefix=".staging.", dir=out_dir))
+        remove_stale_staging(out_dir)
+        staging = Path(tempfile.mkdtemp(prefix=f"{STAGING_PREFIX}{os.getpid()}.", dir=out_dir))
         try:
             yield staging
             items = sorted(staging.iterdir())

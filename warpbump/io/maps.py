@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..encoding import encode_normals
-from ..types import GreenConvention, MapName
+from ..types import GreenConvention, InputError, MapName
 from .files import staged_directory
 from .images import write_image
 
@@ -148,7 +148,10 @@ def save_maps(
             names.append(LOW_WITH_TANGENTS)
         info["files"] = [*names, "bake.json"]
         info["green"] = green.value
-        (tmp / "bake.json").write_text(json.dumps(info, indent=2, default=_json_default) + "\n")
+        try:
+            (tmp / "bake.json").write_text(json.dumps(info, indent=2, default=_json_default) + "\n")
+        except OSError as exc:  # a full disk, as the image writes report it
+            raise InputError(f"cannot write {out_dir / 'bake.json'}: {exc.strerror or exc}") from exc
         names.append("bake.json")
     return [out_dir / n for n in names]
 
