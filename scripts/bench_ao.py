@@ -1,7 +1,8 @@
 """Ambient occlusion's speed against its ceiling: the AO bake of a ~1M-triangle high mesh (the
-bake benchmark's bumpy sphere onto a 960-triangle UV sphere) at SIZE² × N×N samples × RAYS rays,
-beside a bare kernel that casts as many occlusion rays, one `mesh_query_ray` per thread and
-nothing else, from the same hit points (the bake's position map) about the same normals.
+bake benchmark's bumpy sphere, onto a 912-triangle UV sphere of 20 rings × 24 segments) at
+SIZE² × N×N samples × RAYS rays, beside a bare kernel that casts as many occlusion rays, one
+`mesh_query_ray` per thread and nothing else, from the same hit points (the bake's position
+map) about the same normals.
 
     python scripts/bench_ao.py [--device cuda:0] [--size 4096] [--samples 2] [--rays 64]
 

@@ -28,6 +28,14 @@ def test_mean_curvature_of_spheres_and_planes(radius):
     inside = sphere.replace(faces=sphere.faces[:, ::-1], corner_uvs=None, corner_normals=None)
     np.testing.assert_allclose(mean_curvature(inside)[ring], -1 / radius, rtol=0.01)
     assert np.abs(mean_curvature(procedural.plane(1.0, 8))).max() < 1e-12
+    # an open border (a hemisphere's rim): its vertices' Laplacian lacks the faces beyond, and
+    # would read as curvature; they get 0 and the rest of the dome its 1/r
+    dome = sphere.select_faces(np.flatnonzero(sphere.corner_positions()[..., 2].min(axis=1) >= -1e-9))
+    h = mean_curvature(dome)
+    rim = np.abs(dome.positions[:, 2]) < 1e-9
+    assert rim.sum() >= 96 and (h[rim] == 0.0).all()
+    inner = (dome.positions[:, 2] > 0.1 * radius) & (dome.positions[:, 2] < 0.8 * radius)
+    np.testing.assert_allclose(h[inner], 1 / radius, rtol=0.01)
 
 
 def test_the_curvature_map_reads_the_high_surfaces_curvature(device, tmp_path):
@@ -104,10 +112,17 @@ def test_id_maps_colour_each_part_the_same_every_run(device, tmp_path):
     save_maps(maps, tmp_path / "m")
     info = json.loads((tmp_path / "m" / "bake.json").read_text())
     assert list(info["ids"]) == ["component 0", "component 1"]
-    np.testing.assert_allclose(
-        list(info["ids"].values()), name_colors(["component 0", "component 1"]), atol=1e-6
-    )
+    colours = name_colors(["component 0", "component 1"])
+    np.testing.assert_allclose(list(info["ids"].values()), colours, atol=1e-6)
     png, meta = read_image_raw(tmp_path / "m" / "id.png")
-    expected = np.rint(name_colors(["component 0", "component 1"]) * 255)[maps.id]
+    expected = np.rint(colours * 255)[maps.id]
     assert meta["bit_depth"] == 8 and np.abs(png.astype(float) - expected).max() <= 1
-    assert np.array_equal(name_colors(["component 1"]), name_colors(["component 1"]))
+    # a colour belongs to the name: not to its place in the list, nor to the process (Python's
+    # own hash of a str changes from one run to the next)
+    np.testing.assert_array_equal(name_colors(["x", "component 1"])[1], colours[1])
+    import subprocess
+    import sys
+
+    probe = "from warpbump.geometry.components import name_colors as c; print(c(['component 1']).tolist())"
+    other = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    np.testing.assert_array_equal(np.array(json.loads(other.stdout)), colours[1:])

@@ -251,9 +251,11 @@ def bake(
     t_trace = time.perf_counter()
     t_texels = t_trace - t_texels
 
-    result, rays = _finish(out, low, config, maps, front, rear, width, height, dev)
+    # one nearest-texel search for the padding of every map
+    dilation = Dilation(out["coverage"], config.padding, device=dev) if config.padding != 0 else None
+    result, rays = _finish(out, low, config, maps, front, rear, width, height, dilation, dev)
     if surface is not None:
-        _finish_surface(result, out, low, config, maps, part_names, dev)
+        _finish_surface(result, out, low, config, maps, part_names, dilation)
     if "skew" in maps:
         directions = low_arrays["ray_normals"]
         if cage is not None:  # rays from the cage point to the low point: outwards, cage − low
@@ -360,13 +362,11 @@ def _surface(config: BakeConfig, maps, low: Mesh, high: Mesh, width: int, height
     return settings, images, names
 
 
-def _finish_surface(result: MapSet, out, low: Mesh, config: BakeConfig, maps, part_names, dev) -> None:
-    """The position, curvature, thickness and ID maps of `result`, padded like the others, and
-    what their files need in its info (ranges, the ID colours)."""
+def _finish_surface(result: MapSet, out, low: Mesh, config: BakeConfig, maps, part_names, dilation) -> None:
+    """The position, curvature, thickness and ID maps of `result`, padded like the others (by
+    the bake's `Dilation`, None without padding), and what their files need in its info
+    (ranges, the ID colours)."""
     from ..geometry.components import name_colors
-    from .dilation import Dilation
-
-    dilation = Dilation(out["coverage"], config.padding, device=dev) if config.padding != 0 else None
 
     def padded(name: str) -> np.ndarray:
         image = out[name]
@@ -583,30 +583,51 @@ def ray_skew_map(uv_layout, directions: wp.array, frame_normals: wp.array, heigh
     return download(skew)
 
 
+def _coverage_percentages(stats: dict, texels: int) -> dict:
+    """bake.json's coverage, miss and fallback percentages and height range from
+    `texel_statistics`: coverage of all `texels`, misses and fallbacks of the covered ones."""
+    n_cov = max(stats["covered"], 1)
+    return {
+        "coverage_percent": 100.0 * stats["covered"] / texels,
+        "miss_percent": 100.0 * stats["miss"] / n_cov,
+        "fallback_percent": 100.0 * stats["fallback"] / n_cov,
+        "height_range": stats["height_range"],
+    }
+
+
 def merged_statistics(
     results: list[MapSet], merged: MapSet, low: Mesh, config: BakeConfig, atlas_info, basis
 ) -> dict:
     """`MapSet.info` entries of a bake made of several (`baking.groups.bake_groups`): the
     whole atlas's coverage, misses, heights and UV layout measured on the merged maps; rays,
     times and kernel times summed over the parts; the settings as the user gave them."""
-    covered = merged.coverage > 0
-    n_cov = max(int(covered.sum()), 1)
-    found = covered & ~merged.miss
-    heights = merged.height[found] if merged.height is not None else np.zeros(0)
-    full = [float(heights.min()), float(heights.max())] if len(heights) else [0.0, 0.0]
+    dev = resolve_device(config.device)
+    status = np.where(
+        merged.miss, bake_kernels.STATUS_MISS, np.where(merged.fallback, bake_kernels.STATUS_FALLBACK, 0)
+    )
+    height = merged.height if merged.height is not None else np.zeros(merged.coverage.shape, np.float32)
+    stats = texel_statistics(
+        wp.array(height.astype(np.float32), dtype=float, device=dev),
+        wp.array(merged.coverage, dtype=wp.uint8, device=dev),
+        wp.array(status.astype(np.uint8), dtype=wp.uint8, device=dev),
+        wp.zeros(merged.coverage.shape, dtype=wp.int32, device=dev),  # rays: summed below
+        dev,
+    )
     rays = sum(r.info["rays_cast"] for r in results)
     seconds = {k: sum(r.info["seconds"][k] for r in results) for k in results[0].info["seconds"]}
+    stage_names = sorted({k for r in results for k in r.info["kernel_seconds"]})
+    stages = {k: sum(r.info["kernel_seconds"].get(k, 0.0) for r in results) for k in stage_names}
     first = results[0].info
-    dev = resolve_device(config.device)
     front, rear = first["search"]["front"], first["search"]["rear"]
     settings = _settings(config, front, rear, config.maps, first["settings"]["cage"], basis)
+    full = stats["height_range"]
     info = {
-        "coverage_percent": 100.0 * int(covered.sum()) / covered.size,
-        "miss_percent": 100.0 * int((covered & merged.miss).sum()) / n_cov,
-        "fallback_percent": 100.0 * int((covered & merged.fallback).sum()) / n_cov,
-        "height_range": full,
+        **_coverage_percentages(stats, merged.coverage.size),
         "rays_cast": rays,
         "seconds": seconds,
+        "kernel_seconds": stages,
+        "chunks": sum(r.info["chunks"] for r in results),
+        "download_seconds": sum(r.info["download_seconds"] for r in results),
         "mrays_per_second": rays / max(seconds["texels"], 1e-9) / 1e6,
         "uv_layout": _uv_layout(low, atlas_info, dev),
         "settings": settings,
@@ -618,7 +639,7 @@ def merged_statistics(
     }  # fmt: skip
     if merged.height is not None:
         info["height_normalized_range"] = normalized_height_range(
-            merged.height, found, config.height_range, full
+            merged.height, (merged.coverage > 0) & ~merged.miss, config.height_range, full
         )
     if merged.skew is not None:
         info["skew_degrees"] = _skew_statistics(merged.skew, merged.coverage)
@@ -757,19 +778,37 @@ def bake_warnings(info: dict) -> list[str]:
     return warnings
 
 
-def _finish(out, low, config, maps, front, rear, width, height, dev) -> tuple[MapSet, int]:
-    """Statistics, masks and padding on the device, then one copy of each requested map to
-    the host. Returns the MapSet and the number of rays cast."""
-    counts = wp.empty((height, 4), dtype=wp.int64, device=dev)
-    h_range = wp.empty((height, 2), dtype=float, device=dev)
+def texel_statistics(height, coverage, status, rays, dev) -> dict:
+    """What a bake's (H, W) device images add up to (`kernels.bake.bake_statistics_kernel`):
+    texels ``covered`` (by a face), ``miss`` and ``fallback`` among them, ``rays`` cast, and
+    the ``height_range`` [min, max] of the covered texels that found the high mesh ([0, 0]
+    where none did)."""
+    rows = height.shape[0]
+    counts = wp.empty((rows, 4), dtype=wp.int64, device=dev)
+    h_range = wp.empty((rows, 2), dtype=float, device=dev)
     wp.launch(
         bake_kernels.bake_statistics_kernel,
-        dim=height,
-        inputs=[out["height"], out["coverage"], out["status"], out["rays"]],
+        dim=rows,
+        inputs=[height, coverage, status, rays],
         outputs=[counts, h_range],
         device=dev,
     )
-    dilation = Dilation(out["coverage"], config.padding, device=dev) if config.padding != 0 else None
+    covered, miss, fallback, cast = (int(v) for v in counts.numpy().sum(axis=0, dtype=np.int64))
+    ranges = h_range.numpy()
+    found = covered - miss > 0
+    return {
+        "covered": covered,
+        "miss": miss,
+        "fallback": fallback,
+        "rays": cast,
+        "height_range": [float(ranges[:, 0].min()), float(ranges[:, 1].max())] if found else [0.0, 0.0],
+    }
+
+
+def _finish(out, low, config, maps, front, rear, width, height, dilation, dev) -> tuple[MapSet, int]:
+    """Statistics, masks and padding (`dilation`, None without) on the device, then one copy of
+    each requested map to the host. Returns the MapSet and the number of rays cast."""
+    stats = texel_statistics(out["height"], out["coverage"], out["status"], out["rays"], dev)
 
     def pad(a: wp.array) -> wp.array:
         return dilation.apply_array(a) if dilation is not None else a
@@ -796,18 +835,12 @@ def _finish(out, low, config, maps, front, rear, width, height, dev) -> tuple[Ma
     t_download = time.perf_counter() - t_device
     miss = status == bake_kernels.STATUS_MISS
     fallback = status == bake_kernels.STATUS_FALLBACK
-    covered_n, miss_n, fallback_n, rays = (int(v) for v in counts.numpy().sum(axis=0, dtype=np.int64))
-    ranges = h_range.numpy()
-    found = covered_n - miss_n > 0
-    n_cov = max(covered_n, 1)
+    rays = stats["rays"]
     info = {
         "width": width,
         "height": height,
         "samples_per_texel": config.samples**2,
-        "coverage_percent": 100.0 * covered_n / (width * height),
-        "miss_percent": 100.0 * miss_n / n_cov,
-        "fallback_percent": 100.0 * fallback_n / n_cov,
-        "height_range": [float(ranges[:, 0].min()), float(ranges[:, 1].max())] if found else [0.0, 0.0],
+        **_coverage_percentages(stats, width * height),
         "search": {"front": front, "rear": rear},
         "download_seconds": t_download,
     }

@@ -86,6 +86,7 @@ def bake_udim(
     front, rear = _search_distances(low, config)  # the whole mesh's, as one bake would have
     tile_config = dataclasses.replace(config, front=front, rear=rear, tangent_basis=TangentBasis.FILE)
     height = config.height or config.size
+    frame_record = _tangent_record(low, basis)  # the whole mesh's, once (MikkTSpace of it)
     out = {}
     for k, (number, faces) in enumerate(tiles.items()):
         i, j = tile_offset(number)
@@ -100,7 +101,7 @@ def bake_udim(
         maps = bake(high, part, tile_config, cage=part_cage, progress=report)
         # the whole mesh's frame, as the user chose it (the tile took it as "file" tangents)
         maps.info["settings"]["tangent_basis"] = TangentBasis(basis).value
-        maps.info["tangents"] = _tangent_record(low, basis)
+        maps.info["tangents"] = frame_record
         maps.info["udim"] = {
             "tile": number,
             "uv_offset": [i, j],

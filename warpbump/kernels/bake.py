@@ -15,7 +15,7 @@ import warp as wp
 
 from ..types import BakePolicyId
 from . import raster
-from .frames import interpolate_frame, world_to_tangent
+from .frames import corner_frame, world_to_tangent
 
 wp.set_module_options({"enable_backward": False})
 
@@ -582,17 +582,7 @@ def add_sample(
 @wp.func
 def low_frame(src: NormalSources, f: int, b: wp.vec2f) -> wp.mat33:
     """The low mesh's per-pixel tangent frame (rows T, B, N) at barycentrics b of face f."""
-    c = 3 * f
-    return interpolate_frame(
-        src.frame_normals[c],
-        src.frame_normals[c + 1],
-        src.frame_normals[c + 2],
-        src.low_tangents[c],
-        src.low_tangents[c + 1],
-        src.low_tangents[c + 2],
-        b[0],
-        b[1],
-    )
+    return corner_frame(src.frame_normals, src.low_tangents, f, b[0], b[1])
 
 
 @wp.func
@@ -959,6 +949,28 @@ def occlusion_direction(n: wp.vec3, r: int, n_rays: int, shift: wp.vec2, sin2_sp
     return t * (sin_t * wp.cos(phi)) + b * (sin_t * wp.sin(phi)) + n * cos_t
 
 
+@wp.struct
+class HighPoint:
+    """A hit on the high mesh: its position, its shading normal `n`, and the face's geometric
+    normal `ng` turned to n's side (rays leave from ±ng·offset to clear the face)."""
+
+    p: wp.vec3
+    n: wp.vec3
+    ng: wp.vec3
+
+
+@wp.func
+def high_point(src: NormalSources, hit: SampleHit) -> HighPoint:
+    """`HighPoint` of a sample's hit (face, barycentrics) on the high mesh."""
+    h = HighPoint()
+    h.p = wp.mesh_eval_position(src.high, hit.face, hit.u, hit.v)
+    h.n = high_normal(src.high, src.high_normals, src.face_normals, hit.face, hit.u, hit.v)
+    h.ng = high_face_normal(src.high, hit.face)
+    if wp.dot(h.ng, h.n) < 0.0:
+        h.ng = -h.ng
+    return h
+
+
 @wp.kernel
 def occlusion_texels_kernel(
     n_samples: int,
@@ -1000,12 +1012,10 @@ def occlusion_texels_kernel(
         hit = nearer_ray_hit(rays, k)
         if hit.face < 0:
             continue
-        p = wp.mesh_eval_position(src.high, hit.face, hit.u, hit.v)
-        n = high_normal(src.high, src.high_normals, src.face_normals, hit.face, hit.u, hit.v)
-        ng = high_face_normal(src.high, hit.face)
-        if wp.dot(ng, n) < 0.0:
-            ng = -ng
-        origin = p + ng * settings.offset
+        hp = high_point(src, hit)
+        n = hp.n
+        ng = hp.ng
+        origin = hp.p + ng * settings.offset
         shift = sample_rotation(x, y, s)
         seen = int(0)
         direction_sum = wp.vec3(0.0, 0.0, 0.0)
@@ -1102,8 +1112,8 @@ def surface_texels_kernel(
         hit = nearer_ray_hit(rays, k)
         if hit.face < 0:
             continue
-        p = wp.mesh_eval_position(src.high, hit.face, hit.u, hit.v)
-        position += p
+        hp = high_point(src, hit)
+        position += hp.p
         if settings.high_curvature.shape[0] > 0:
             hc = 3 * hit.face
             curvature += (
@@ -1114,11 +1124,9 @@ def surface_texels_kernel(
         if part < 0 and settings.high_face_id.shape[0] > 0:
             part = settings.high_face_id[hit.face]
         if settings.thickness_rays > 0:
-            n = high_normal(src.high, src.high_normals, src.face_normals, hit.face, hit.u, hit.v)
-            ng = high_face_normal(src.high, hit.face)
-            if wp.dot(ng, n) < 0.0:
-                ng = -ng
-            origin = p - ng * settings.offset
+            n = hp.n
+            ng = hp.ng
+            origin = hp.p - ng * settings.offset
             shift = sample_rotation(x, y, s)
             total = float(0.0)
             inward = int(0)

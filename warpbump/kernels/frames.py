@@ -72,6 +72,18 @@ def tangent_to_world(frame: wp.mat33, n_ts: wp.vec3) -> wp.vec3:
 
 
 @wp.func
+def corner_frame(
+    normals: wp.array(dtype=wp.vec3), tangents: wp.array(dtype=wp.vec4), f: int, b0: float, b1: float
+) -> wp.mat33:
+    """`interpolate_frame` of face f's corners at barycentrics (b0, b1), from flattened
+    per-corner arrays (corner 3f + k): rows T, B, N, unnormalised."""
+    c = 3 * f
+    return interpolate_frame(
+        normals[c], normals[c + 1], normals[c + 2], tangents[c], tangents[c + 1], tangents[c + 2], b0, b1
+    )
+
+
+@wp.func
 def world_to_tangent(frame: wp.mat33, n_ws: wp.vec3) -> wp.vec3:
     """World-space normal → unit tangent-space normal: the exact inverse of `tangent_to_world`.
 

@@ -23,7 +23,7 @@ point query instead of a texture fetch.
 
 import warp as wp
 
-from .frames import interpolate_frame
+from .frames import corner_frame
 from .heightmodes import raycast_step_count
 from .uvz import (
     MIN_NORMAL_COMPONENT,
@@ -75,17 +75,7 @@ class Surface:
 def surface_frame(surf: Surface, f: int, b0: float, b1: float) -> wp.mat33:
     """The MikkTSpace frame of face f at barycentrics (b0, b1) (`frames.interpolate_frame` of its
     corners): rows T, B, N, unnormalised."""
-    c = 3 * f
-    return interpolate_frame(
-        surf.normals[c],
-        surf.normals[c + 1],
-        surf.normals[c + 2],
-        surf.tangents[c],
-        surf.tangents[c + 1],
-        surf.tangents[c + 2],
-        b0,
-        b1,
-    )
+    return corner_frame(surf.normals, surf.tangents, f, b0, b1)
 
 
 @wp.struct

@@ -14,7 +14,7 @@ import warp as wp
 
 from ..types import SearchBaseId, ShadingModeId, ShadowKind
 from .camera import CameraParams, Ray, camera_ray, plane_hit
-from .frames import interpolate_frame, tangent_to_world
+from .frames import corner_frame, tangent_to_world
 from .heightmodes import (
     parallax_limited_uv,
     parallax_uv,
@@ -520,17 +520,7 @@ def ground_truth_kernel(
         if frames.use_normal_map != 0:
             bb = frames.base_barycentrics
             base = bb[c] * b0 + bb[c + 1] * b1 + bb[c + 2] * b2
-            lc = 3 * frames.base_faces[q.face]
-            frame = interpolate_frame(
-                frames.normals[lc],
-                frames.normals[lc + 1],
-                frames.normals[lc + 2],
-                frames.tangents[lc],
-                frames.tangents[lc + 1],
-                frames.tangents[lc + 2],
-                base[0],
-                base[1],
-            )
+            frame = corner_frame(frames.normals, frames.tangents, frames.base_faces[q.face], base[0], base[1])
             n_ts = sample_trilinear(frames.normal_map, uv, 0.0)
             normal = tangent_to_world(frame, wp.vec3(n_ts[0], n_ts[1], n_ts[2]))
         else:
